@@ -1,0 +1,75 @@
+"""Trial throughput: simulated seconds per wall second against batch size, MJX beside MuJoCo C.
+
+    python experiments/bench_trial.py --robot spider --batches 1,64,512,4096 --seconds 10 --out bench.json
+
+MJX runs the jitted, vmapped trial (compile time reported apart); MuJoCo C steps the same model
+with the same controls (`mujoco.rollout`) on one core and on every core of this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import jax
+import numpy as np
+
+from lsevo import robots
+from lsevo.model import SimConfig
+from lsevo.trial import make_trial, speeds_c
+
+
+def _timed(fn, *args) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t0, out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default="spider")
+    parser.add_argument("--batches", default="1,64,512,4096")
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--c-trials", type=int, default=32, help="trials for the MuJoCo C runs")
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+
+    body, cfg = robots.load(args.robot), SimConfig()
+    trial = make_trial(body, cfg, args.seconds)
+    d = trial.network.num_params
+    rows = []
+    for batch in (int(b) for b in args.batches.split(",")):
+        params = jax.random.uniform(jax.random.key(batch), (batch, d))
+        first, _ = _timed(trial, params)
+        wall, speeds = _timed(trial, params)
+        rows.append({"engine": "mjx", "device": str(jax.devices()[0]), "batch": batch,
+                     "compile_s": first - wall, "wall_s": wall,
+                     "sim_s_per_s": batch * args.seconds / wall,
+                     "unstable": int(np.isnan(np.asarray(speeds)).sum())})
+        print(rows[-1], flush=True)
+    params = np.asarray(jax.random.uniform(jax.random.key(0), (args.c_trials, d)))
+    for threads in sorted({1, os.cpu_count() or 1}):
+        wall, _ = _timed(lambda p, t=threads: speeds_c(body, p, cfg, args.seconds, threads=t),
+                         params)
+        rows.append({"engine": "mujoco-c", "device": f"{threads} CPU thread(s)",
+                     "batch": args.c_trials, "compile_s": 0.0, "wall_s": wall,
+                     "sim_s_per_s": args.c_trials * args.seconds / wall, "unstable": 0})
+        print(rows[-1], flush=True)
+    meta = {"robot": args.robot, "seconds": args.seconds, "timestep": cfg.timestep,
+            "host": platform.node(), "cpu_count": os.cpu_count(), "jax": jax.__version__}
+    print(f"\n{args.robot}, {args.seconds:g} s trials, dt {cfg.timestep} s, {meta['jax']}")
+    print("| engine | device | batch | compile (s) | wall (s) | sim s / wall s |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['engine']} | {r['device']} | {r['batch']} | {r['compile_s']:.1f} "
+              f"| {r['wall_s']:.2f} | {r['sim_s_per_s']:,.0f} |")
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump({"meta": meta, "rows": rows}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,192 @@
+"""The `lsevo` command line: the robot suite, one body's facts, and trials of controllers.
+
+Output is meant for scripts as much as people: `--json` prints one JSON document on stdout.
+User mistakes (an unknown robot, a malformed body, a bad parameter file) print a one-line
+error on stderr and exit with status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lsevo import body as bodies
+from lsevo import cpg, robots
+from lsevo.traits import traits
+
+
+class UsageError(Exception):
+    """A mistake in what the user asked for; reported without a traceback."""
+
+
+def describe(name: str, body: bodies.Module, rule: cpg.Rule = "within2") -> dict:
+    """The facts `robots --json` and `show --json` print for one body."""
+    kinds = [m.kind for _, m in bodies.walk(body)]
+    net = cpg.network(body, rule)
+    return {
+        "name": name,
+        "body": bodies.format(body),
+        "modules": len(kinds),
+        "hinges": kinds.count("hinge"),
+        "bricks": kinds.count("brick"),
+        "cpg_connections": len(net.pairs),
+        "cpg_params": net.num_params,
+        "traits": traits(body),
+    }
+
+
+def _table(rows: list[dict]) -> str:
+    head = f"{'name':<12} {'modules':>7} {'hinges':>6} {'bricks':>6} {'conns':>5} {'params':>6}"
+    lines = [head] + [
+        f"{r['name']:<12} {r['modules']:>7} {r['hinges']:>6} {r['bricks']:>6} "
+        f"{r['cpg_connections']:>5} {r['cpg_params']:>6}"
+        for r in rows
+    ]
+    return "\n".join(lines)
+
+
+def cmd_robots(args: argparse.Namespace) -> None:
+    rows = [describe(n, robots.load(n), args.neighbours) for n in robots.names(args.extra)]
+    print(json.dumps(rows, indent=1) if args.json else _table(rows))
+
+
+def cmd_show(args: argparse.Namespace) -> None:
+    name, body = _resolve(args.body)
+    info = describe(name, body, args.neighbours)
+    if args.json:
+        print(json.dumps(info, indent=1))
+        return
+    print(_table([info]))
+    print(f"body: {info['body']}")
+    print("traits: " + ", ".join(f"{k} {v:.3f}" for k, v in info["traits"].items()))
+    net = cpg.network(body, args.neighbours)
+    order = ", ".join(f"{i}={bodies.path_name(p)}" for i, p in enumerate(bodies.hinge_paths(body)))
+    print(f"hinge order: {order}")
+    print(f"cpg connections ({args.neighbours}): {list(net.pairs)}")
+
+
+def _resolve(spec: str) -> tuple[str, bodies.Module]:
+    try:
+        return robots.resolve(spec)
+    except (bodies.BodyError, LookupError, OSError, ValueError) as e:
+        raise UsageError(e.args[0] if e.args else str(e)) from e
+
+
+def load_params(path: str, num_params: int) -> np.ndarray:
+    """Controllers from a file: JSON (a list of vectors, or {"params": [...]}), .npy or text."""
+    file = Path(path)
+    try:
+        if file.suffix == ".json":
+            data = json.loads(file.read_text())
+            data = data["params"] if isinstance(data, dict) else data
+        elif file.suffix == ".npy":
+            data = np.load(file)
+        else:
+            data = np.loadtxt(file, ndmin=2)
+        params = np.atleast_2d(np.asarray(data, dtype=np.float64))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise UsageError(f"cannot read parameters from {path}: {e}") from e
+    if params.ndim != 2 or params.shape[1] != num_params or len(params) == 0:
+        raise UsageError(
+            f"{path}: expected rows of {num_params} parameters for this body, got shape "
+            f"{params.shape}"
+        )
+    bad = np.argwhere(~np.isfinite(params) | (params < 0) | (params > 1))
+    if len(bad):
+        row, col = bad[0]
+        raise UsageError(f"{path}: parameter [{row}, {col}] = {params[row, col]} is outside [0, 1]")
+    return params
+
+
+def summary(speeds: np.ndarray) -> dict:
+    """Summary statistics of a batch of trial speeds (cm/s), unstable (NaN) trials apart."""
+    ok = speeds[np.isfinite(speeds)]
+    stat = {"n": int(speeds.size), "unstable": int(speeds.size - ok.size)}
+    if ok.size:
+        stat.update(mean=float(ok.mean()), std=float(ok.std()), min=float(ok.min()),
+                    median=float(np.median(ok)), max=float(ok.max()))
+    return stat
+
+
+def cmd_evaluate(args: argparse.Namespace) -> None:
+    import jax
+
+    from lsevo.model import SimConfig
+    from lsevo.trial import make_trial, num_periods
+
+    name, body = _resolve(args.body)
+    net = cpg.network(body, args.neighbours)
+    cfg = SimConfig()
+    try:
+        num_periods(args.seconds, cfg)
+    except ValueError as e:
+        raise UsageError(str(e)) from e
+    if args.params:
+        params = load_params(args.params, net.num_params)
+    elif args.random < 1:
+        raise UsageError("--random needs a positive number of controllers")
+    else:
+        params = np.asarray(jax.random.uniform(jax.random.key(args.seed),
+                                               (args.random, net.num_params)))
+    t0 = time.perf_counter()
+    speeds = np.asarray(make_trial(body, cfg, args.seconds, args.neighbours)(params))
+    wall = time.perf_counter() - t0
+    speed_list = [float(v) if np.isfinite(v) else None for v in speeds]  # JSON has no NaN
+    result = {"robot": name, "seconds": args.seconds, "speeds": speed_list,
+              "summary": summary(speeds), "wall_s": wall}
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return
+    for i, s in enumerate(speeds):
+        print(f"{i:4d} {s:8.3f} cm/s")
+    st = result["summary"]
+    line = f"{name}: {st['n']} trials of {args.seconds:g} s, {st['unstable']} unstable"
+    if "mean" in st:
+        line += (f"; speed mean {st['mean']:.3f} std {st['std']:.3f} min {st['min']:.3f} "
+                 f"median {st['median']:.3f} max {st['max']:.3f} cm/s")
+    print(f"{line} ({wall:.1f} s wall, compilation included)")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="lsevo", description="Lifetime learning for modular robots.")
+    sub = p.add_subparsers(dest="command", required=True)
+    neighbours = argparse.ArgumentParser(add_help=False)
+    neighbours.add_argument("--neighbours", choices=cpg.RULES, default="within2",
+                            help="CPG neighbour rule: within2 (paper) or exactly2 (authors' code)")
+    r = sub.add_parser("robots", parents=[neighbours], help="list the test suite")
+    r.add_argument("--json", action="store_true")
+    r.add_argument("--extra", action="store_true", help="include ant and park")
+    r.set_defaults(func=cmd_robots)
+    s = sub.add_parser("show", parents=[neighbours], help="facts about one body")
+    s.add_argument("body", help="suite name, compact-notation string or robot file")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_show)
+    e = sub.add_parser("evaluate", parents=[neighbours], help="run trials of CPG controllers")
+    e.add_argument("body", help="suite name, compact-notation string or robot file")
+    src = e.add_mutually_exclusive_group(required=True)
+    src.add_argument("--random", type=int, metavar="N", help="N uniform random controllers")
+    src.add_argument("--params", metavar="FILE", help="controllers in [0,1]^d: .json, .npy or text")
+    e.add_argument("--seconds", type=float, default=60.0)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_evaluate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        args.func(args)
+    except UsageError as e:
+        print(f"lsevo {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""Lifetime learners as pure-functional JAX ask/tell strategies: BO, NIPES, RevDE, random search.
+
+``make(name, num_dims, budget, **overrides)`` builds a :class:`Strategy`; ``run`` drives one
+whole learning run against a jittable objective. Every learner maximises over [0, 1]^d.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+
+from lsevo.learners import base, bo, nipes, random_search, revde
+from lsevo.learners.base import Progress, Strategy
+
+__all__ = ["NAMES", "Progress", "Strategy", "make", "run"]
+
+_LEARNERS: dict[str, tuple[type[base.Config], Callable[..., Strategy]]] = {
+    "bo": (bo.BOConfig, bo.make),
+    "nipes": (nipes.NIPESConfig, nipes.make),
+    "revde": (revde.RevDEConfig, revde.make),
+    "random": (random_search.RandomConfig, random_search.make),
+}
+NAMES: tuple[str, ...] = tuple(_LEARNERS)
+
+
+def make(name: str, num_dims: int, budget: int = 300, **overrides: Any) -> Strategy:
+    """The learner ``name`` for ``num_dims`` parameters and ``budget`` evaluations.
+
+    ``overrides`` replace fields of the learner's config dataclass (defaults: the paper's table).
+    Raises ValueError for an unknown name or setting, num_dims < 1, or a budget below the
+    learner's initial design.
+    """
+    if name not in _LEARNERS:
+        raise ValueError(f"unknown learner {name!r}; valid names: {list(NAMES)}")
+    config_cls, build = _LEARNERS[name]
+    num_dims = base.check_size(num_dims, "num_dims")
+    budget = base.check_size(budget, "budget")
+    return build(base.configure(config_cls, overrides, name), num_dims, budget)
+
+
+def run(
+    name: str,
+    objective: base.Objective,
+    num_dims: int,
+    key: jax.Array,
+    budget: int = 300,
+    **overrides: Any,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """One learning run of exactly ``budget`` evaluations of ``objective`` (batch -> fitness).
+
+    Returns (history (budget,): cleaned fitness of every evaluation in order, best_x, best
+    fitness). Jittable with everything but ``key`` static, and vmappable over ``key``.
+    """
+    return base.run_strategy(make(name, num_dims, budget, **overrides), objective, key)

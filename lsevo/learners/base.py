@@ -1,0 +1,167 @@
+"""Pieces every learner shares: the Strategy type, budget masking, fitness cleaning, the run loop.
+
+A learner is a :class:`Strategy` of pure functions over an explicit pytree state, in the
+style of optax / evosax, so that thousands of learning runs can be ``jax.vmap``-ed together.
+Every learner state has a ``progress`` field (:class:`Progress`) that this module maintains.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import operator
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+Array = jax.Array
+State = Any
+Objective = Callable[[Array], Array]
+
+DTYPES = ("float32", "float64")
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Settings every learner has."""
+
+    dtype: str = "float32"  # dtype of points and fitness; "float64" needs jax_enable_x64
+
+    def __post_init__(self) -> None:
+        if self.dtype not in DTYPES:
+            raise ValueError(f"dtype must be one of {DTYPES}, got {self.dtype!r}")
+
+
+class Progress(NamedTuple):
+    """Bookkeeping in every learner state: budget use, pending rows, bad values, best so far."""
+
+    used: Array  # () int32: evaluations told so far
+    pending: Array  # (max_batch,) bool: rows of the last ask that are real requests
+    num_nan: Array  # () int32: real rows whose fitness was NaN or +-inf
+    worst: Array  # (): lowest finite fitness received (+inf before any)
+    best_x: Array  # (num_dims,): best point so far
+    best_fitness: Array  # (): its (cleaned) fitness, -inf before any evaluation
+
+
+class Strategy(NamedTuple):
+    """A learner: pure ``init``/``ask``/``tell`` plus the static facts an engine needs."""
+
+    init: Callable[[Array], State]  # init(key) -> state
+    ask: Callable[[Array, State], tuple[Array, Array, State]]  # -> (x, mask, state)
+    tell: Callable[[State, Array, Array], State]  # tell(state, x, fitness) -> state
+    max_batch: int  # rows of every ask
+    max_ticks: int  # ask/tell rounds that always suffice to spend the budget
+    num_dims: int
+    budget: int
+    config: Config
+
+
+def configure(cls: type[Config], overrides: Mapping[str, Any], name: str) -> Config:
+    """The learner's config with ``overrides`` applied; unknown keys are a ValueError."""
+    valid = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(overrides) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown setting(s) {unknown} for learner {name!r}; valid: {valid}")
+    return cls(**overrides)
+
+
+def check_size(value: Any, what: str, minimum: int = 1) -> int:
+    """``value`` as an int >= ``minimum``, else a ValueError naming ``what``."""
+    try:
+        number = operator.index(value)
+    except TypeError:
+        raise ValueError(f"{what} must be an integer, got {value!r}") from None
+    if isinstance(value, bool) or number < minimum:
+        raise ValueError(f"{what} must be an integer >= {minimum}, got {value!r}")
+    return number
+
+
+def check_budget(budget: int, design: int, what: str) -> None:
+    """Refuse a budget that cannot even pay for the initial design."""
+    if budget < design:
+        raise ValueError(f"budget {budget} is smaller than the initial design ({design} {what})")
+
+
+def new_progress(num_dims: int, max_batch: int, dtype: jnp.dtype) -> Progress:
+    """Progress of a run that has evaluated nothing yet."""
+    return Progress(
+        used=jnp.zeros((), jnp.int32),
+        pending=jnp.zeros((max_batch,), bool),
+        num_nan=jnp.zeros((), jnp.int32),
+        worst=jnp.full((), jnp.inf, dtype),
+        best_x=jnp.full((num_dims,), 0.5, dtype),
+        best_fitness=jnp.full((), -jnp.inf, dtype),
+    )
+
+
+def request(progress: Progress, wanted: Array, budget: int) -> tuple[Array, Progress]:
+    """Cap the rows a learner wants to the budget left (first rows first) and mark them pending."""
+    mask = wanted & (jnp.cumsum(wanted) <= budget - progress.used)
+    return mask, progress._replace(pending=mask)
+
+
+def clean(progress: Progress, fitness: Array) -> Array:
+    """Fitness as learners use it: NaN/inf becomes the worst finite fitness received so far.
+
+    "So far" includes the finite values of this batch; before any finite value it is 0.
+    Rows that were not requested are cleaned too (they stay finite) but are ignored.
+    """
+    fitness = jnp.asarray(fitness, progress.worst.dtype)
+    finite = jnp.isfinite(fitness)
+    worst = jnp.minimum(
+        progress.worst, jnp.min(jnp.where(progress.pending & finite, fitness, jnp.inf))
+    )
+    return jnp.where(finite, fitness, jnp.where(jnp.isfinite(worst), worst, 0.0))
+
+
+def receive(progress: Progress, x: Array, fitness: Array) -> tuple[Progress, Array, Array]:
+    """Account for a told batch: returns (progress, cleaned fitness, mask of the real rows)."""
+    mask = progress.pending
+    fitness = jnp.asarray(fitness, progress.worst.dtype)
+    finite = jnp.isfinite(fitness)
+    cleaned = clean(progress, fitness)
+    scores = jnp.where(mask, cleaned, -jnp.inf)
+    top = jnp.argmax(scores)
+    better = scores[top] > progress.best_fitness
+    new = Progress(
+        used=progress.used + jnp.sum(mask, dtype=jnp.int32),
+        pending=jnp.zeros_like(mask),
+        num_nan=progress.num_nan + jnp.sum(mask & ~finite, dtype=jnp.int32),
+        worst=jnp.minimum(progress.worst, jnp.min(jnp.where(mask & finite, fitness, jnp.inf))),
+        best_x=jnp.where(better, jnp.asarray(x, progress.best_x.dtype)[top], progress.best_x),
+        best_fitness=jnp.where(better, scores[top], progress.best_fitness),
+    )
+    return new, cleaned, mask
+
+
+def run_strategy(
+    strategy: Strategy, objective: Objective, key: Array
+) -> tuple[Array, Array, Array]:
+    """A whole learning run: (fitness of every evaluation in order, best x, best fitness).
+
+    ``objective`` maps a (max_batch, num_dims) batch to (max_batch,) fitness. The loop is a
+    ``lax.scan`` over the static ``strategy.max_ticks`` with a done flag, so it jits and vmaps.
+    """
+    budget = strategy.budget
+    init_key, loop_key = jax.random.split(key)
+    state = strategy.init(init_key)
+    history = jnp.full((budget,), jnp.nan, state.progress.worst.dtype)
+
+    def step(carry: tuple[State, Array], key: Array) -> tuple[State, Array]:
+        state, history = carry
+        x, mask, state = strategy.ask(key, state)
+        fitness = objective(x)
+        slot = jnp.where(mask, state.progress.used + jnp.cumsum(mask) - 1, budget)
+        history = history.at[slot].set(clean(state.progress, fitness), mode="drop")
+        return strategy.tell(state, x, fitness), history
+
+    def tick(carry: tuple[State, Array], key: Array) -> tuple[tuple[State, Array], None]:
+        done = carry[0].progress.used >= budget
+        return lax.cond(done, lambda c, _: c, step, carry, key), None
+
+    (state, history), _ = lax.scan(
+        tick, (state, history), jax.random.split(loop_key, strategy.max_ticks)
+    )
+    return history, state.progress.best_x, state.progress.best_fitness

@@ -1,0 +1,194 @@
+"""Bayesian optimisation as the paper ran it (limbo): LHS start, Matern 5/2 GP, UCB acquisition.
+
+The GP keeps a fixed (budget, d) buffer of observations and the inverse of the Cholesky factor
+of its Gram matrix, grown one row per new point (O(budget^2)), so that asking is matrix
+products only and 1,800 runs can share one GPU. The acquisition is maximised by quasi-random
+candidates followed by a few projected Adam steps from the best of them (limbo used DIRECT).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jax import lax
+
+from lsevo.learners import base
+
+Array = jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class BOConfig(base.Config):
+    """BO settings; defaults are the paper's table (limbo's noise 0.001 is a variance)."""
+
+    init_samples: int = 50  # Latin-hypercube points before the first GP step
+    variance: float = 1.0  # Matern 5/2 kernel variance
+    length_scale: float = 0.2  # Matern 5/2 length scale in [0, 1]^d units
+    noise: float = 0.001  # observation-noise variance added to the Gram diagonal
+    alpha: float = 3.0  # UCB = mean + alpha * std
+    fitness_scale: float = 1.0  # fitness is multiplied by this before the GP sees it
+    num_candidates: int = 1024  # quasi-random points scored per acquisition
+    num_starts: int = 8  # best candidates refined by gradient ascent
+    num_steps: int = 20  # Adam steps per refinement
+    step_size: float = 0.01  # Adam learning rate in [0, 1]^d units
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("init_samples", "num_candidates", "num_starts"):
+            base.check_size(getattr(self, name), name)
+        base.check_size(self.num_steps, "num_steps", 0)
+        if self.num_starts > self.num_candidates:
+            raise ValueError("num_starts must not exceed num_candidates")
+        if min(self.variance, self.length_scale, self.noise, self.fitness_scale) <= 0:
+            raise ValueError("variance, length_scale, noise and fitness_scale must be > 0")
+
+
+class GP(NamedTuple):
+    """Observations in a fixed buffer; rows >= count are unused (identity rows in inv_chol)."""
+
+    x: Array  # (capacity, d)
+    y: Array  # (capacity,) scaled fitness
+    count: Array  # () int32
+    inv_chol: Array  # (capacity, capacity) inverse of the Cholesky factor of K + noise I
+
+
+class BOState(NamedTuple):
+    """BO run state."""
+
+    progress: base.Progress
+    gp: GP
+
+
+def matern52(a: Array, b: Array, variance: float, length_scale: float) -> Array:
+    """Matern 5/2 kernel matrix between rows of ``a`` and ``b`` (differentiable at r = 0)."""
+    sq = jnp.sum(a * a, -1)[:, None] + jnp.sum(b * b, -1)[None, :] - 2.0 * a @ b.T
+    positive = sq > 0
+    dist = jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+    r = math.sqrt(5.0) * dist / length_scale
+    return variance * (1.0 + r + r * r / 3.0) * jnp.exp(-r)
+
+
+def empty_gp(capacity: int, num_dims: int, dtype: jnp.dtype) -> GP:
+    """A GP with no observations."""
+    return GP(
+        x=jnp.zeros((capacity, num_dims), dtype),
+        y=jnp.zeros((capacity,), dtype),
+        count=jnp.zeros((), jnp.int32),
+        inv_chol=jnp.eye(capacity, dtype=dtype),
+    )
+
+
+def add_point(gp: GP, x: Array, y: Array, config: BOConfig) -> GP:
+    """Append one observation: the new row of the inverse Cholesky factor costs O(capacity^2)."""
+    valid = jnp.arange(gp.y.shape[0]) < gp.count
+    k = jnp.where(valid, matern52(x[None], gp.x, config.variance, config.length_scale)[0], 0.0)
+    proj = gp.inv_chol @ k  # L^-1 k: zero beyond count
+    diag = jnp.sqrt(jnp.maximum(config.variance + config.noise - proj @ proj, config.noise))
+    row = (-(proj @ gp.inv_chol) / diag).at[gp.count].set(1.0 / diag)
+    return GP(
+        x=gp.x.at[gp.count].set(x),
+        y=gp.y.at[gp.count].set(y),
+        count=gp.count + 1,
+        inv_chol=gp.inv_chol.at[gp.count].set(row),
+    )
+
+
+def predictor(gp: GP, config: BOConfig) -> Callable[[Array], tuple[Array, Array]]:
+    """Posterior (mean, variance of the latent function) at query rows; prior mean = data mean."""
+    valid = jnp.arange(gp.y.shape[0]) < gp.count
+    prior = jnp.sum(jnp.where(valid, gp.y, 0.0)) / jnp.maximum(gp.count, 1)
+    weights = gp.inv_chol.T @ (gp.inv_chol @ jnp.where(valid, gp.y - prior, 0.0))  # K^-1 (y - m)
+
+    def predict(queries: Array) -> tuple[Array, Array]:
+        cross = jnp.where(valid, matern52(queries, gp.x, config.variance, config.length_scale), 0.0)
+        proj = cross @ gp.inv_chol.T
+        return prior + cross @ weights, jnp.maximum(config.variance - jnp.sum(proj * proj, -1), 0.0)
+
+    return predict
+
+
+def latin_hypercube(key: Array, num: int, num_dims: int, dtype: jnp.dtype) -> Array:
+    """``num`` points with exactly one in each of ``num`` equal slices of every axis."""
+    perm_key, jitter_key = jax.random.split(key)
+    strata = jnp.argsort(jax.random.uniform(perm_key, (num, num_dims)), axis=0)
+    return (strata + jax.random.uniform(jitter_key, (num, num_dims), dtype)) / num
+
+
+def kronecker_steps(num_dims: int) -> np.ndarray:
+    """Per-axis steps of the R_d low-discrepancy sequence (inverse powers of the d-golden ratio)."""
+    phi = 2.0
+    for _ in range(64):
+        phi = (1.0 + phi) ** (1.0 / (num_dims + 1))
+    return phi ** -np.arange(1.0, num_dims + 1.0)
+
+
+def acquire(key: Array, gp: GP, config: BOConfig, steps: np.ndarray) -> Array:
+    """The point of [0, 1]^d with the highest UCB found by candidates plus projected Adam."""
+    predict = predictor(gp, config)
+
+    def ucb(points: Array) -> Array:
+        mean, var = predict(points)
+        return mean + config.alpha * jnp.sqrt(jnp.maximum(var, 1e-12))
+
+    dtype = gp.x.dtype
+    index = jnp.arange(1, config.num_candidates + 1, dtype=dtype)[:, None]
+    shift = jax.random.uniform(key, (1, steps.size), dtype)
+    candidates = jnp.mod(shift + index * jnp.asarray(steps, dtype), 1.0)
+    starts = candidates[lax.top_k(ucb(candidates), config.num_starts)[1]]
+
+    optimiser = optax.adam(config.step_size)
+    ascent = jax.grad(lambda points: -jnp.sum(ucb(points)))
+
+    def climb(_: int, carry: tuple[Array, optax.OptState]) -> tuple[Array, optax.OptState]:
+        points, opt_state = carry
+        updates, opt_state = optimiser.update(ascent(points), opt_state)
+        return jnp.clip(optax.apply_updates(points, updates), 0.0, 1.0), opt_state
+
+    refined, _ = lax.fori_loop(0, config.num_steps, climb, (starts, optimiser.init(starts)))
+    pool = jnp.concatenate([refined, starts])
+    return pool[jnp.argmax(ucb(pool))]
+
+
+def make(config: BOConfig, num_dims: int, budget: int) -> base.Strategy:
+    """The BO strategy: one LHS batch of ``init_samples`` rows, then one UCB point per ask."""
+    base.check_budget(budget, config.init_samples, "Latin-hypercube samples")
+    dtype = jnp.dtype(config.dtype)
+    batch = config.init_samples
+    steps = kronecker_steps(num_dims)
+
+    def init(key: Array) -> BOState:
+        del key  # BO's randomness is all in ask
+        return BOState(base.new_progress(num_dims, batch, dtype), empty_gp(budget, num_dims, dtype))
+
+    def ask(key: Array, state: BOState) -> tuple[Array, Array, BOState]:
+        first = state.gp.count == 0
+        x = lax.cond(
+            first,
+            lambda: latin_hypercube(key, batch, num_dims, dtype),
+            lambda: (
+                jnp.zeros((batch, num_dims), dtype).at[0].set(acquire(key, state.gp, config, steps))
+            ),
+        )
+        mask, progress = base.request(state.progress, first | (jnp.arange(batch) == 0), budget)
+        return x, mask, state._replace(progress=progress)
+
+    def tell(state: BOState, x: Array, fitness: Array) -> BOState:
+        progress, cleaned, mask = base.receive(state.progress, x, fitness)
+        x = jnp.asarray(x, dtype)
+        order = jnp.argsort(~mask, stable=True)  # real rows first, in ask order
+        scaled = cleaned * config.fitness_scale
+
+        def append(i: Array, gp: GP) -> GP:
+            return add_point(gp, x[order[i]], scaled[order[i]], config)
+
+        gp = lax.fori_loop(0, jnp.sum(mask), append, state.gp)
+        return BOState(progress, gp)
+
+    return base.Strategy(init, ask, tell, batch, 1 + budget - batch, num_dims, budget, config)

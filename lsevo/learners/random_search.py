@@ -1,0 +1,50 @@
+"""Random search: independent uniform samples of [0, 1]^d, the floor every learner must beat."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from lsevo.learners import base
+
+Array = jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomConfig(base.Config):
+    """Random-search settings."""
+
+    batch_size: int = 10  # points per ask
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        base.check_size(self.batch_size, "batch_size")
+
+
+class RandomState(NamedTuple):
+    """Random search keeps only the shared bookkeeping."""
+
+    progress: base.Progress
+
+
+def make(config: RandomConfig, num_dims: int, budget: int) -> base.Strategy:
+    """The random-search strategy: ``batch_size`` uniform points per ask."""
+    dtype = jnp.dtype(config.dtype)
+    batch = config.batch_size
+
+    def init(key: Array) -> RandomState:
+        del key  # all randomness is in ask
+        return RandomState(base.new_progress(num_dims, batch, dtype))
+
+    def ask(key: Array, state: RandomState) -> tuple[Array, Array, RandomState]:
+        x = jax.random.uniform(key, (batch, num_dims), dtype)
+        mask, progress = base.request(state.progress, jnp.ones((batch,), bool), budget)
+        return x, mask, RandomState(progress)
+
+    def tell(state: RandomState, x: Array, fitness: Array) -> RandomState:
+        return RandomState(base.receive(state.progress, x, fitness)[0])
+
+    return base.Strategy(init, ask, tell, batch, -(-budget // batch), num_dims, budget, config)

@@ -1,0 +1,126 @@
+"""RevDE (Tomczak et al. 2020): differential evolution with a reversible linear transformation.
+
+From the mu parents x1 and two shuffles of them x2, x3, three children sets
+y1 = x1 + F (x2 - x3), y2 = x2 + F (x3 - y1), y3 = x3 + F (y1 - y2), each crossed uniformly
+with its parent set (probability CR), clipped to [0, 1]; (mu + 3 mu) selection keeps the best mu.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from lsevo.learners import base
+
+Array = jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class RevDEConfig(base.Config):
+    """RevDE settings; defaults are the paper's table.
+
+    The authors' code ran F=0.3 with a population of 10 (``init_size=10``) and clipped each
+    child set before computing the next (``clip_each=True``).
+    """
+
+    num_parents: int = 10  # mu, kept by (mu + lambda) selection; lambda = 3 mu children
+    init_size: int = 30  # uniform random points of the first generation
+    F: float = 0.5  # scaling factor (the paper's symbol)
+    CR: float = 0.9  # uniform crossover probability
+    clip_each: bool = False  # clip y1 before y2 and y2 before y3 (the code) instead of at the end
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        base.check_size(self.num_parents, "num_parents", 2)
+        base.check_size(self.init_size, "init_size", self.num_parents)
+        if not (0 < self.F <= 2 and 0 <= self.CR <= 1):
+            raise ValueError("F must be in (0, 2] and CR in [0, 1]")
+
+
+class RevDEState(NamedTuple):
+    """RevDE run state."""
+
+    progress: base.Progress
+    parents: Array  # (num_parents, d)
+    parent_fitness: Array  # (num_parents,) -inf for empty slots
+    generation: Array  # () int32 told generations
+
+
+def transform(x1: Array, x2: Array, x3: Array, scale: float, clip_each: bool = False) -> Array:
+    """The reversible linear map (x1, x2, x3) -> (y1, y2, y3), stacked on a new leading axis."""
+    bound = (lambda v: jnp.clip(v, 0.0, 1.0)) if clip_each else (lambda v: v)
+    y1 = bound(x1 + scale * (x2 - x3))
+    y2 = bound(x2 + scale * (x3 - y1))
+    y3 = bound(x3 + scale * (y1 - y2))
+    return jnp.stack([y1, y2, y3])
+
+
+def inverse_transform(y1: Array, y2: Array, y3: Array, scale: float) -> Array:
+    """The exact inverse of the unclipped ``transform``: (y1, y2, y3) -> (x1, x2, x3)."""
+    x3 = y3 - scale * (y1 - y2)
+    x2 = y2 - scale * (x3 - y1)
+    x1 = y1 - scale * (x2 - x3)
+    return jnp.stack([x1, x2, x3])
+
+
+def children(key: Array, parents: Array, config: RevDEConfig) -> Array:
+    """The 3 mu children of one generation, in [0, 1]^d."""
+    k2, k3, kc = jax.random.split(key, 3)
+    mu = parents.shape[0]
+    x = jnp.stack(
+        [parents, parents[jax.random.permutation(k2, mu)], parents[jax.random.permutation(k3, mu)]]
+    )
+    y = transform(x[0], x[1], x[2], config.F, config.clip_each)
+    crossed = jnp.where(jax.random.uniform(kc, y.shape) < config.CR, y, x)
+    return jnp.clip(crossed, 0.0, 1.0).reshape(3 * mu, -1)
+
+
+def make(config: RevDEConfig, num_dims: int, budget: int) -> base.Strategy:
+    """The RevDE strategy: ``init_size`` random points, then 3 mu children per ask."""
+    base.check_budget(budget, config.init_size, "random points of the first generation")
+    dtype = jnp.dtype(config.dtype)
+    mu = config.num_parents
+    batch = max(config.init_size, 3 * mu)
+
+    def init(key: Array) -> RevDEState:
+        del key  # RevDE's randomness is all in ask
+        return RevDEState(
+            progress=base.new_progress(num_dims, batch, dtype),
+            parents=jnp.zeros((mu, num_dims), dtype),
+            parent_fitness=jnp.full((mu,), -jnp.inf, dtype),
+            generation=jnp.zeros((), jnp.int32),
+        )
+
+    def ask(key: Array, state: RevDEState) -> tuple[Array, Array, RevDEState]:
+        first = state.generation == 0
+        x = lax.cond(
+            first,
+            lambda: jax.random.uniform(key, (batch, num_dims), dtype),
+            lambda: (
+                jnp.zeros((batch, num_dims), dtype)
+                .at[: 3 * mu]
+                .set(children(key, state.parents, config))
+            ),
+        )
+        wanted = jnp.arange(batch) < jnp.where(first, config.init_size, 3 * mu)
+        mask, progress = base.request(state.progress, wanted, budget)
+        return x, mask, state._replace(progress=progress)
+
+    def tell(state: RevDEState, x: Array, fitness: Array) -> RevDEState:
+        progress, cleaned, mask = base.receive(state.progress, x, fitness)
+        pool = jnp.concatenate([state.parents, jnp.asarray(x, dtype)])
+        scores = jnp.concatenate([state.parent_fitness, jnp.where(mask, cleaned, -jnp.inf)])
+        keep = lax.top_k(scores, mu)[1]
+        return RevDEState(
+            progress=progress,
+            parents=pool[keep],
+            parent_fitness=scores[keep],
+            generation=state.generation + jnp.any(mask),
+        )
+
+    ticks = 1 + -(-(budget - config.init_size) // (3 * mu))
+    return base.Strategy(init, ask, tell, batch, ticks, num_dims, budget, config)

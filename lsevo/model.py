@@ -1,0 +1,232 @@
+"""Body tree -> MJCF -> MuJoCo model, with the revolve2 V1 module geometry.
+
+Every module is placed in an attachment frame: origin at the slot on its parent, x pointing
+outward, z up before the module's own rotation (a turn about x). Bricks and hinge frames are
+rigid parts of the nearest moving body; each active hinge starts a new body (servo + plate)
+with one hinge joint about its local y and one position servo. Numbers follow robots.md.
+
+Contacts are a switchable setting (`SimConfig.collision`): "spheres" puts a small sphere at
+each corner of every part box (the lowest points of a box on a plane are its corners, so
+this matches box-floor contact while MJX handles spheres cheaply and robustly); "boxes" lets
+the boxes themselves collide (the reference). `self_collision` lets parts of different bodies
+touch each other; off, only the floor touches the robot.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+with contextlib.redirect_stdout(io.StringIO()):  # MJX prints to stdout when warp is absent
+    from mujoco import mjx
+
+from lsevo.body import Module, hinge_paths, walk
+
+# Part boxes: full size (x, y, z) in m and mass in kg (robots.md, "V1 module facts").
+CORE_SIZE, CORE_MASS, CORE_SLOT = (0.089, 0.089, 0.0603), 0.250, 0.0445
+BRICK_SIZE, BRICK_MASS, BRICK_SLOT = (0.06288625, 0.06288625, 0.0603), 0.030, 0.0314
+FRAME_SIZE, FRAME_MASS, FRAME_X = (0.018, 0.053, 0.0165891), 0.011, 0.009
+SERVO_SIZE, SERVO_MASS, SERVO_X = (0.0583, 0.0512, 0.020), 0.058, 0.0525
+PLATE_SIZE, PLATE_MASS, PLATE_X = (0.002, 0.053, 0.053), 0.020, 0.03015
+JOINT_X = 0.0345  # joint axis distance from the parent slot
+HINGE_CHILD_X = 0.03115  # child slot beyond the servo origin
+FACE_ANGLE = {"front": 0.0, "left": 90.0, "back": 180.0, "right": -90.0}
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics and servo settings of a trial; the defaults are lsevo's fast MJX settings."""
+
+    timestep: float = 0.005
+    integrator: str = "RK4"  # "RK4" | "Euler" | "implicitfast"
+    solver: str = "Newton"
+    iterations: int = 4
+    ls_iterations: int = 8
+    collision: str = "spheres"  # "spheres" (corner proxies) | "boxes"
+    corner_radius: float = 0.002  # sphere radius of the corner proxies (m)
+    self_collision: bool = False  # parts of different bodies may touch each other
+    frames_collide: bool = False  # the small static hinge-frame boxes take part in contacts
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)  # MuJoCo's default
+    cone: str = "pyramidal"
+    joint_range: float = 1.047  # rad (revolve2); the paper's Gazebo code used 1.0
+    torque_limit: float = 0.948  # N m (revolve2); paper code 0.921
+    speed_limit: float = 6.34  # rad/s servo set-point slew rate (revolve2); paper code 5.24
+    kp: float = 5.0
+    kv: float = 0.05
+    armature: float = 0.002
+    control_period: float = 0.125  # s, the CPG / motor update (8 Hz)
+    start_height: float = 0.001  # gap (m) between the lowest box and the floor at reset
+
+    def __post_init__(self) -> None:
+        ratio = self.control_period / self.timestep
+        if self.timestep <= 0 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(
+                f"SimConfig: control_period {self.control_period} s must be a whole number "
+                f"of timesteps ({self.timestep} s)"
+            )
+        if self.integrator not in ("RK4", "Euler", "implicitfast"):
+            raise ValueError(f"SimConfig: unknown integrator {self.integrator!r}")
+        if self.collision not in ("spheres", "boxes"):
+            raise ValueError(f"SimConfig: collision must be 'spheres' or 'boxes', not {self.collision!r}")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return round(self.control_period / self.timestep)
+
+    def replace(self, **changes) -> SimConfig:
+        return dataclasses.replace(self, **changes)
+
+
+# MuJoCo's C simulator at 1 ms with RK4, full box geometry and every contact: the reference.
+REFERENCE = SimConfig(
+    timestep=0.001,
+    collision="boxes",
+    self_collision=True,
+    frames_collide=True,
+    iterations=100,
+    ls_iterations=50,
+)
+
+
+def _rot_x(deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _rot_z(deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _pose(pos, rot) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3], t[:3, 3] = rot, pos
+    return t
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{v:.9g}" for v in np.asarray(values, dtype=float).ravel())
+
+
+def _quat(rot: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).ravel())
+    return q
+
+
+class _Builder:
+    """Writes parts into MJCF bodies; one instance builds one robot."""
+
+    def __init__(self, cfg: SimConfig):
+        self.cfg = cfg
+        self.parts = 0
+
+    def part(self, body: ET.Element, frame: np.ndarray, centre_x: float, size, mass: float,
+             collides: bool) -> None:
+        """A box part centred `centre_x` along the frame's x; mass from the box, contact per cfg."""
+        pose = frame @ _pose((centre_x, 0.0, 0.0), np.eye(3))
+        half = np.asarray(size) / 2
+        boxes_touch = collides and self.cfg.collision == "boxes"
+        ET.SubElement(body, "geom", {
+            "name": f"part{self.parts}", "type": "box", "size": _fmt(half), "mass": f"{mass:.9g}",
+            "pos": _fmt(pose[:3, 3]), "quat": _fmt(_quat(pose[:3, :3])),
+            **self._contact(boxes_touch),
+        })
+        if collides and self.cfg.collision == "spheres":
+            r = min(self.cfg.corner_radius, *half)
+            for corner in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3):
+                centre = pose @ np.append(corner * (half - r), 1.0)
+                ET.SubElement(body, "geom", {
+                    "type": "sphere", "size": f"{r:.9g}", "mass": "0", "pos": _fmt(centre[:3]),
+                    **self._contact(True),
+                })
+        self.parts += 1
+
+    def _contact(self, touches: bool) -> dict[str, str]:
+        """contype/conaffinity: the floor is contype 1; robot geoms touch it (and each other)."""
+        if not touches:
+            return {"contype": "0", "conaffinity": "0"}
+        return {"contype": "1" if self.cfg.self_collision else "0", "conaffinity": "1"}
+
+
+def _start_height(cfg: SimConfig) -> float:
+    return CORE_SIZE[2] / 2 + cfg.start_height
+
+
+def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str:
+    """The MJCF XML of a robot on a flat plane, one hinge joint and servo per active hinge."""
+    root = ET.Element("mujoco", {"model": name})
+    ET.SubElement(root, "compiler", {"angle": "radian", "autolimits": "true"})
+    ET.SubElement(root, "option", {
+        "timestep": f"{cfg.timestep:.9g}", "integrator": cfg.integrator, "solver": cfg.solver,
+        "iterations": str(cfg.iterations), "ls_iterations": str(cfg.ls_iterations),
+        "cone": cfg.cone, "gravity": "0 0 -9.81",
+    })
+    default = ET.SubElement(ET.SubElement(root, "default"), "geom")
+    default.set("friction", _fmt(cfg.friction))
+    default.set("condim", "3")
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "geom", {"name": "floor", "type": "plane", "size": "0 0 0.05",
+                                  "contype": "1", "conaffinity": "1"})
+    core = ET.SubElement(world, "body", {"name": "core", "pos": _fmt((0, 0, _start_height(cfg)))})
+    ET.SubElement(core, "freejoint", {"name": "root"})
+    actuators = ET.SubElement(root, "actuator")
+    build = _Builder(cfg)
+    joint_names = {path: f"hinge{i}" for i, path in enumerate(hinge_paths(body))}
+    # Each module's (MJCF body, pose of its child-slot frame for each face) by path.
+    slots: dict[tuple, tuple[ET.Element, dict[str, np.ndarray]]] = {}
+    for path, module in walk(body):
+        if not path:
+            build.part(core, np.eye(4), 0.0, CORE_SIZE, CORE_MASS, True)
+            slots[path] = (core, {f: _face(np.eye(4), CORE_SLOT, f) for f in FACE_ANGLE})
+            continue
+        parent_body, faces = slots[path[:-1]]
+        frame = faces[path[-1]] @ _pose((0, 0, 0), _rot_x(module.rotation))
+        if module.kind == "brick":
+            build.part(parent_body, frame, BRICK_SLOT, BRICK_SIZE, BRICK_MASS, True)
+            centre = frame @ _pose((BRICK_SLOT, 0, 0), np.eye(3))
+            slots[path] = (parent_body, {f: _face(centre, BRICK_SLOT, f)
+                                         for f in ("front", "left", "right")})
+        elif module.kind == "hinge":
+            build.part(parent_body, frame, FRAME_X, FRAME_SIZE, FRAME_MASS, cfg.frames_collide)
+            servo_pose = frame @ _pose((SERVO_X, 0, 0), np.eye(3))
+            joint = joint_names[path]
+            servo = ET.SubElement(parent_body, "body", {
+                "name": joint, "pos": _fmt(servo_pose[:3, 3]),
+                "quat": _fmt(_quat(servo_pose[:3, :3])),
+            })
+            ET.SubElement(servo, "joint", {
+                "name": joint, "type": "hinge", "pos": _fmt((JOINT_X - SERVO_X, 0, 0)),
+                "axis": "0 1 0", "range": _fmt((-cfg.joint_range, cfg.joint_range)),
+                "armature": f"{cfg.armature:.9g}",
+            })
+            build.part(servo, np.eye(4), 0.0, SERVO_SIZE, SERVO_MASS, True)
+            build.part(servo, np.eye(4), PLATE_X, PLATE_SIZE, PLATE_MASS, True)
+            ET.SubElement(actuators, "position", {
+                "name": joint, "joint": joint, "kp": f"{cfg.kp:.9g}", "kv": f"{cfg.kv:.9g}",
+                "ctrlrange": _fmt((-cfg.joint_range, cfg.joint_range)),
+                "forcerange": _fmt((-cfg.torque_limit, cfg.torque_limit)),
+            })
+            slots[path] = (servo, {"front": _pose((HINGE_CHILD_X, 0, 0), np.eye(3))})
+        else:
+            raise ValueError(f"mjcf: unexpected module kind {module.kind!r} at {path}")
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")
+
+
+def _face(centre: np.ndarray, offset: float, face: str) -> np.ndarray:
+    """Frame of a child slot: `offset` from the centre along the face's direction, x outward."""
+    rot = _rot_z(FACE_ANGLE[face])
+    return centre @ _pose(rot @ np.array([offset, 0.0, 0.0]), rot)
+
+
+def mj_model(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> mujoco.MjModel:
+    """Compiled MuJoCo model of a robot."""
+    return mujoco.MjModel.from_xml_string(mjcf(body, cfg, name))

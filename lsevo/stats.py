@@ -1,0 +1,227 @@
+"""Statistical comparison of learners over the robot suite, as in the paper's table.
+
+Means (MBF, AES, CON-MBF, CON-AES; one value per robot and learner): Shapiro-Wilk normality
+per learner and a Levene equal-variance check decide between one-way ANOVA (both hold) and
+Kruskal-Wallis (either fails, or a group is too small to check). A significant result gets
+pairwise post-hoc tests with Bonferroni correction: Student t-tests after ANOVA, two-sided
+Mann-Whitney U after Kruskal-Wallis.
+
+Variances (ROB-MBF, ROB-AES): a Levene test of the per-robot values (median-centred by
+default, i.e. Brown-Forsythe; df = (k - 1, N - k), (2, 57) in the paper), with pairwise
+Levene tests and Bonferroni correction when significant.
+
+Every decision is kept in the returned :class:`Comparison` so that a report can state it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from itertools import combinations
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike
+from scipy import stats
+
+ALPHA = 0.05
+Center = Literal["median", "mean"]
+# measure name -> (column of robot_measures, compare the means or the variances)
+MEASURES: dict[str, tuple[str, Literal["means", "variances"]]] = {
+    "MBF": ("mbf", "means"),
+    "AES": ("aes", "means"),
+    "ROB-MBF": ("mbf", "variances"),
+    "ROB-AES": ("aes", "variances"),
+    "CON-MBF": ("mbf_std", "means"),
+    "CON-AES": ("aes_std", "means"),
+}
+
+
+@dataclass(frozen=True)
+class Test:
+    """One test's outcome: scipy's name for it, its statistic, p-value and degrees of freedom."""
+
+    name: str
+    statistic: float
+    p_value: float
+    df: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Pairwise:
+    """A post-hoc comparison of two groups; p_adjusted = min(1, p * number of pairs)."""
+
+    first: str
+    second: str
+    test: Test
+    p_adjusted: float
+    significant: bool
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A comparison across groups, with the checks that chose the test and the post-hoc tests."""
+
+    measure: str
+    alpha: float
+    sizes: dict[str, int]
+    normality: dict[str, Test]  # Shapiro-Wilk per group (groups of 3 or more values)
+    equal_variance: Test | None  # the Levene check before a comparison of means
+    reason: str  # why this test, in words
+    test: Test
+    significant: bool
+    posthoc: tuple[Pairwise, ...]  # empty unless significant
+    correction: str = "bonferroni"
+
+
+def _groups(groups: Mapping[str, ArrayLike], measure: str) -> dict[str, np.ndarray]:
+    """Each group as a float array without NaN; ValueError unless >= 2 groups of >= 2 values."""
+    clean = {name: np.asarray(values, dtype=float) for name, values in groups.items()}
+    clean = {name: values[~np.isnan(values)] for name, values in clean.items()}
+    sizes = {name: len(values) for name, values in clean.items()}
+    if len(sizes) < 2 or min(sizes.values()) < 2:
+        raise ValueError(
+            f"{measure or 'comparison'} needs at least 2 groups of at least 2 values "
+            f"(NaN dropped); sizes: {sizes}"
+        )
+    return clean
+
+
+def _between_within(samples: list[np.ndarray]) -> tuple[int, int]:
+    """Degrees of freedom (k - 1, N - k) of a one-way F statistic over k samples."""
+    return len(samples) - 1, sum(len(sample) for sample in samples) - len(samples)
+
+
+def _levene(samples: list[np.ndarray], center: Center) -> Test:
+    """Levene's test (Brown-Forsythe with center='median')."""
+    result = stats.levene(*samples, center=center)
+    name = "brown-forsythe" if center == "median" else "levene"
+    return Test(name, float(result.statistic), float(result.pvalue), _between_within(samples))
+
+
+def _posthoc(
+    groups: dict[str, np.ndarray], pair_test: Callable[[np.ndarray, np.ndarray], Test], alpha: float
+) -> tuple[Pairwise, ...]:
+    """Every pair of groups under `pair_test`, Bonferroni-corrected."""
+    pairs = list(combinations(groups, 2))
+    results = []
+    for first, second in pairs:
+        test = pair_test(groups[first], groups[second])
+        adjusted = min(1.0, test.p_value * len(pairs))
+        results.append(Pairwise(first, second, test, adjusted, adjusted <= alpha))
+    return tuple(results)
+
+
+def _ttest(a: np.ndarray, b: np.ndarray) -> Test:
+    """Student's two-sample t-test (equal variances, as ANOVA assumed)."""
+    result = stats.ttest_ind(a, b, equal_var=True)
+    return Test("ttest_ind", float(result.statistic), float(result.pvalue), (len(a) + len(b) - 2,))
+
+
+def _mannwhitney(a: np.ndarray, b: np.ndarray) -> Test:
+    """Two-sided Mann-Whitney U test."""
+    result = stats.mannwhitneyu(a, b, alternative="two-sided")
+    return Test("mannwhitneyu", float(result.statistic), float(result.pvalue))
+
+
+def _choice(normality: dict[str, Test], small: list[str], spread: Test, alpha: float) -> str:
+    """Why the parametric test does or does not apply, in words; '' when it applies."""
+    if small:
+        return f"too few values to check normality for {small}"
+    rejected = {name: test.p_value for name, test in normality.items() if test.p_value <= alpha}
+    if rejected:
+        detail = ", ".join(f"{name} (p = {p:.3g})" for name, p in rejected.items())
+        return f"Shapiro-Wilk rejects normality for {detail}"
+    if spread.p_value <= alpha:
+        return f"{spread.name} rejects equal variances (p = {spread.p_value:.3g})"
+    return ""
+
+
+def compare_means(
+    groups: Mapping[str, ArrayLike],
+    measure: str = "",
+    alpha: float = ALPHA,
+    center: Center = "median",
+) -> Comparison:
+    """One-way ANOVA or Kruskal-Wallis across the groups (NaN dropped), with post-hoc tests."""
+    clean = _groups(groups, measure)
+    samples = list(clean.values())
+    normality = {
+        name: Test("shapiro", float(result.statistic), float(result.pvalue))
+        for name, values in clean.items()
+        if len(values) >= 3
+        for result in [stats.shapiro(values)]
+    }
+    small = [name for name, values in clean.items() if len(values) < 3]
+    spread = _levene(samples, center)
+    failure = _choice(normality, small, spread, alpha)
+    if failure:
+        result = stats.kruskal(*samples)
+        test = Test("kruskal", float(result.statistic), float(result.pvalue), (len(samples) - 1,))
+        reason, pair_test = f"{failure} -> Kruskal-Wallis, Mann-Whitney U post hoc", _mannwhitney
+    else:
+        result = stats.f_oneway(*samples)
+        df = _between_within(samples)
+        test = Test("f_oneway", float(result.statistic), float(result.pvalue), df)
+        reason = (
+            f"Shapiro-Wilk accepts normality for every group and {spread.name} accepts equal "
+            f"variances (p = {spread.p_value:.3g}) -> one-way ANOVA, t-tests post hoc"
+        )
+        pair_test = _ttest
+    significant = test.p_value <= alpha
+    return Comparison(
+        measure=measure,
+        alpha=alpha,
+        sizes={name: len(values) for name, values in clean.items()},
+        normality=normality,
+        equal_variance=spread,
+        reason=reason,
+        test=test,
+        significant=significant,
+        posthoc=_posthoc(clean, pair_test, alpha) if significant else (),
+    )
+
+
+def compare_variances(
+    groups: Mapping[str, ArrayLike],
+    measure: str = "",
+    alpha: float = ALPHA,
+    center: Center = "median",
+) -> Comparison:
+    """Levene / Brown-Forsythe test of equal variances across the groups, with post-hoc tests."""
+    clean = _groups(groups, measure)
+    test = _levene(list(clean.values()), center)
+    significant = test.p_value <= alpha
+
+    def pair_test(a: np.ndarray, b: np.ndarray) -> Test:
+        return _levene([a, b], center)
+
+    return Comparison(
+        measure=measure,
+        alpha=alpha,
+        sizes={name: len(values) for name, values in clean.items()},
+        normality={},
+        equal_variance=None,
+        reason=f"variances compared by {test.name} (Levene, center = {center}), "
+        f"pairwise {test.name} post hoc",
+        test=test,
+        significant=significant,
+        posthoc=_posthoc(clean, pair_test, alpha) if significant else (),
+    )
+
+
+def compare_learners(
+    robots: pd.DataFrame, alpha: float = ALPHA, center: Center = "median"
+) -> dict[str, Comparison]:
+    """The paper's six tests (MBF, AES, ROB-MBF, ROB-AES, CON-MBF, CON-AES) on `robot_measures`.
+
+    Each learner's group holds one value per robot.
+    """
+    compare = {"means": compare_means, "variances": compare_variances}
+    by_learner = robots.groupby(level="learner")
+    results = {}
+    for measure, (column, kind) in MEASURES.items():
+        groups = {name: values.to_numpy() for name, values in by_learner[column]}
+        results[measure] = compare[kind](groups, measure, alpha, center)
+    return results

@@ -1,0 +1,133 @@
+"""A trial: a robot runs its CPG for T seconds from the neutral pose; fitness is gait speed.
+
+Speed (cm/s) = planar (x, y) displacement of the core between start and end / T. The CPG is
+stepped once per control period; within a period the servo set-point slews towards the CPG
+target at the servo's speed limit each physics step. A trial whose state goes non-finite
+returns NaN; it never raises inside a batch. The same controls drive MJX (`make_trial`) and
+MuJoCo's C simulator (`speeds_c`), so the two can be compared one for one.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from lsevo import cpg
+from lsevo.body import Module
+from lsevo.model import SimConfig, mj_model, mjx
+
+
+def num_periods(seconds: float, cfg: SimConfig) -> int:
+    """Control periods in a trial of `seconds`; it must be a whole number of periods."""
+    periods = seconds / cfg.control_period
+    if seconds <= 0 or abs(periods - round(periods)) > 1e-6:
+        raise ValueError(
+            f"trial length {seconds} s must be a positive multiple of the control period "
+            f"({cfg.control_period} s)"
+        )
+    return round(periods)
+
+
+def _slew(setpoint: jax.Array, target: jax.Array, max_delta: float) -> jax.Array:
+    """Servo set-point one physics step later: towards the target, at most max_delta."""
+    return setpoint + jnp.clip(target - setpoint, -max_delta, max_delta)
+
+
+def _check_params(params: jax.Array, net: cpg.Network) -> None:
+    if params.ndim != 2 or params.shape[1] != net.num_params:
+        raise ValueError(
+            f"params must have shape (batch, {net.num_params}) for this body "
+            f"({net.num_hinges} hinges + {len(net.pairs)} connections), got {params.shape}"
+        )
+
+
+def _rollout(mx: mjx.Model, data0: mjx.Data, net: cpg.Network, cfg: SimConfig, periods: int,
+             params: jax.Array) -> jax.Array:
+    """Speed (cm/s, NaN if unstable) of one controller on MJX."""
+    m = cpg.system_matrix(net, params)
+    max_delta = cfg.speed_limit * cfg.timestep
+
+    def physics(carry, _):
+        data, setpoint, target = carry
+        setpoint = _slew(setpoint, target, max_delta)
+        return (mjx.step(mx, data.replace(ctrl=setpoint)), setpoint, target), None
+
+    def period(carry, _):
+        data, s, setpoint, finite = carry
+        target = cpg.output(s) * cfg.joint_range
+        (data, setpoint, _), _ = jax.lax.scan(
+            physics, (data, setpoint, target), None, length=cfg.substeps
+        )
+        finite &= jnp.isfinite(data.qpos).all() & jnp.isfinite(data.qvel).all()
+        return (data, cpg.rk4_step(m, s, cfg.control_period), setpoint, finite), None
+
+    init = (data0, cpg.initial_state(net.num_hinges, params.dtype),
+            jnp.zeros(net.num_hinges, params.dtype), jnp.array(True))
+    (data, _, _, finite), _ = jax.lax.scan(period, init, None, length=periods)
+    seconds = periods * cfg.control_period
+    speed = 100.0 * jnp.linalg.norm(data.qpos[:2] - data0.qpos[:2]) / seconds
+    return jnp.where(finite, speed, jnp.nan)
+
+
+def make_trial(body: Module, cfg: SimConfig = SimConfig(), seconds: float = 60.0,
+               rule: cpg.Rule = "within2") -> Callable[[jax.Array], jax.Array]:
+    """A jitted function params (B, d) in [0, 1] -> speeds (B,) in cm/s, vmapped on MJX."""
+    net = cpg.network(body, rule)
+    periods = num_periods(seconds, cfg)
+    model = mj_model(body, cfg)
+    mx = mjx.put_model(model)
+    data0 = mjx.make_data(mx)
+    run = jax.jit(jax.vmap(lambda p: _rollout(mx, data0, net, cfg, periods, p)))
+
+    def trial(params: jax.Array) -> jax.Array:
+        params = jnp.asarray(params, jnp.float32)
+        _check_params(params, net)
+        return run(params)
+
+    trial.network = net
+    trial.model = model
+    return trial
+
+
+def setpoints(net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array) -> jax.Array:
+    """Servo set-points of every physics step, (periods * substeps, n), for MuJoCo C."""
+    targets = jax.vmap(cpg.output)(cpg.trajectory(net, params, periods, cfg.control_period))
+    max_delta = cfg.speed_limit * cfg.timestep
+
+    def physics(setpoint, target):
+        setpoint = _slew(setpoint, target, max_delta)
+        return setpoint, setpoint
+
+    per_step = jnp.repeat(targets * cfg.joint_range, cfg.substeps, axis=0)
+    return jax.lax.scan(physics, jnp.zeros(net.num_hinges, params.dtype), per_step)[1]
+
+
+def speeds_c(body: Module, params: np.ndarray, cfg: SimConfig, seconds: float = 60.0,
+             rule: cpg.Rule = "within2", threads: int | None = None) -> np.ndarray:
+    """The same trials stepped by MuJoCo's C simulator (float64), one thread per core."""
+    net = cpg.network(body, rule)
+    params = jnp.asarray(params, jnp.float64 if jax.config.x64_enabled else jnp.float32)
+    _check_params(params, net)
+    periods = num_periods(seconds, cfg)
+    model = mj_model(body, cfg)
+    controls = np.asarray(jax.jit(jax.vmap(
+        lambda p: setpoints(net, cfg, periods, p)))(params), dtype=np.float64)
+    data = mujoco.MjData(model)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.zeros(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state0, spec)
+    threads = threads or os.cpu_count() or 1
+    datas = [mujoco.MjData(model) for _ in range(threads)]
+    with mj_rollout.Rollout(nthread=threads) as pool:
+        state, _ = pool.rollout(model, datas, np.tile(state0, (len(controls), 1)), controls)
+    # Full-physics state: time, then qpos (free joint first: x, y, z, quaternion, hinges).
+    xy0, xy = state0[1:3], state[:, -1, 1:3]
+    finite = np.isfinite(state).all(axis=(1, 2))
+    speed = 100.0 * np.linalg.norm(xy - xy0, axis=1) / (periods * cfg.control_period)
+    return np.where(finite, speed, np.nan)

@@ -1,0 +1,79 @@
+"""The MuJoCo model of a body: structure, V1 geometry and masses, servo settings, resting pose."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from lsevo import body, robots
+from lsevo.model import REFERENCE, SimConfig, mj_model
+
+SPIDER_MASS = 0.250 + 8 * 0.030 + 8 * (0.011 + 0.058 + 0.020)  # core, bricks, hinges = 1.202 kg
+
+
+@pytest.mark.parametrize("cfg", [SimConfig(), REFERENCE], ids=["spheres", "boxes"])
+def test_spider_structure_and_mass(cfg):
+    m = mj_model(robots.load("spider"), cfg)
+    assert m.nbody == 10  # world, core, 8 servo bodies
+    assert m.njnt == 9 and m.nu == 8 and m.nq == 7 + 8
+    assert m.body_subtreemass[1] == pytest.approx(SPIDER_MASS)
+    np.testing.assert_allclose(m.jnt_range[1:], [[-1.047, 1.047]] * 8)
+    np.testing.assert_allclose(m.actuator_forcerange, [[-0.948, 0.948]] * 8)
+    np.testing.assert_allclose(m.actuator_gainprm[:, 0], 5.0)
+    np.testing.assert_allclose(m.actuator_biasprm[:, 1:3], [[-5.0, -0.05]] * 8)
+    np.testing.assert_allclose(m.dof_armature[6:], 0.002)
+    assert m.opt.timestep == cfg.timestep
+
+
+def test_every_suite_body_compiles_with_one_joint_per_hinge():
+    for name in robots.names(include_extra=True):
+        b = robots.load(name)
+        m = mj_model(b)
+        assert m.nu == len(body.hinge_paths(b)), name
+
+
+def _world(m: mujoco.MjModel) -> mujoco.MjData:
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    return d
+
+
+def test_hinge_geometry_follows_robots_md():
+    # core{front: H[B]}: joint at 0.0445 + 0.0345; brick centre at slot + 0.0525 + 0.03115 + 0.0314.
+    m = mj_model(body.parse("core{front: H[B], left: H(90)}"))
+    d = _world(m)
+    z = d.xpos[1, 2]
+    np.testing.assert_allclose(d.xanchor[1], [0.0445 + 0.0345, 0, z], atol=1e-9)
+    np.testing.assert_allclose(abs(d.xaxis[1]), [0, 1, 0], atol=1e-9)  # H bends up/down
+    np.testing.assert_allclose(d.xanchor[2], [0, 0.0445 + 0.0345, z], atol=1e-9)
+    np.testing.assert_allclose(abs(d.xaxis[2]), [0, 0, 1], atol=1e-9)  # H(90) swings sideways
+    boxes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+    brick = [g for g in boxes if np.isclose(m.geom_size[g, 0], 0.06288625 / 2)]
+    x = 0.0445 + 0.0525 + 0.03115 + 0.0314
+    np.testing.assert_allclose(d.geom_xpos[brick[0]], [x, 0, z], atol=1e-9)
+
+
+def test_robot_rests_on_the_floor():
+    for cfg in (SimConfig(), REFERENCE):
+        m = mj_model(robots.load("spider"), cfg)
+        d = _world(m)
+        for _ in range(int(1.0 / cfg.timestep)):
+            mujoco.mj_step(m, d)
+        # Core and bricks (0.0603 m tall) stand on the plane; nothing slides without control.
+        assert d.qpos[2] == pytest.approx(0.0603 / 2, abs=1e-3)
+        assert np.linalg.norm(d.qpos[:2]) < 1e-4
+
+
+def test_floor_only_contacts_by_default_and_self_contacts_in_the_reference():
+    fast, ref = mj_model(robots.load("snake")), mj_model(robots.load("snake"), REFERENCE)
+    floor = 0
+    fast_pairs = {(g1, g2) for g1 in range(fast.ngeom) for g2 in range(fast.ngeom)
+                  if g1 < g2 and fast.geom_contype[g1] & fast.geom_conaffinity[g2]}
+    assert fast_pairs and all(floor in p for p in fast_pairs)
+    assert (ref.geom_contype[1:] & ref.geom_conaffinity[1:]).all()
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="whole number"):
+        SimConfig(timestep=0.003)
+    with pytest.raises(ValueError, match="collision"):
+        SimConfig(collision="meshes")

@@ -1,0 +1,64 @@
+"""A short trial on MJX (CPU) against MuJoCo's C simulator, invariants and bad input."""
+
+import jax
+import numpy as np
+import pytest
+
+from lsevo import robots
+from lsevo.model import SimConfig
+from lsevo.trial import make_trial, num_periods, speeds_c
+
+SECONDS = 1.0  # short: an MJX rollout compiles in tens of seconds on a CPU
+
+
+@pytest.fixture(scope="module")
+def spider_trial():
+    return make_trial(robots.load("spider"), SimConfig(), SECONDS)
+
+
+@pytest.fixture(scope="module")
+def batch():
+    p = np.array(jax.random.uniform(jax.random.key(1), (4, 18)))
+    p[1] = 0.5  # zero weights: the CPG holds its reset state
+    p[2, 0] = np.nan  # a poisoned controller must not break the batch
+    return p
+
+
+@pytest.fixture(scope="module")
+def speeds(spider_trial, batch):
+    return np.asarray(spider_trial(batch))
+
+
+def test_trial_matches_mujoco_c_with_the_same_settings(speeds, batch):
+    ok = np.isfinite(batch).all(axis=1)
+    c = speeds_c(robots.load("spider"), batch[ok], SimConfig(), SECONDS)
+    # float32 MJX against float64 C: contact dynamics amplify rounding (gait speed is chaotic,
+    # mjx-notes.md), so single trials agree to ~10 % and the batch mean more closely.
+    np.testing.assert_allclose(speeds[ok], c, rtol=0.15, atol=0.02)
+    assert speeds[ok].mean() == pytest.approx(c.mean(), rel=0.05)
+    assert speeds[0] > 0.1  # a random controller moves the robot
+
+
+def test_zero_weight_controller_stands_still(speeds):
+    # Constant targets: the legs bend once, then nothing moves the core much.
+    assert 0 <= speeds[1] < 0.2
+
+
+def test_non_finite_trial_returns_nan_without_raising(speeds):
+    assert np.isnan(speeds[2])
+    assert np.isfinite(speeds[[0, 1, 3]]).all()
+
+
+def test_same_controllers_give_bitwise_the_same_speeds(spider_trial, batch, speeds):
+    np.testing.assert_array_equal(np.asarray(spider_trial(batch)), speeds)
+
+
+def test_wrong_parameter_count_is_refused(spider_trial):
+    with pytest.raises(ValueError, match=r"\(batch, 18\)"):
+        spider_trial(np.zeros((2, 17)))
+
+
+def test_trial_length_must_be_whole_control_periods():
+    assert num_periods(60.0, SimConfig()) == 480
+    with pytest.raises(ValueError, match="multiple of the control period"):
+        num_periods(1.01, SimConfig())
