@@ -1,6 +1,6 @@
 """Trial throughput: simulated seconds per wall second against batch size, MJX beside MuJoCo C.
 
-    python experiments/bench_trial.py --robot spider --batches 1,64,512,4096 --seconds 10 --out bench.json
+    python experiments/bench_trial.py --robot spider --batches 1,64,512,4096 --out bench.json
 
 MJX runs the jitted, vmapped trial (compile time reported apart); MuJoCo C steps the same model
 with the same controls (`mujoco.rollout`) on one core and on every core of this machine.
@@ -45,27 +45,51 @@ def main() -> None:
         params = jax.random.uniform(jax.random.key(batch), (batch, d))
         first, _ = _timed(trial, params)
         wall, speeds = _timed(trial, params)
-        rows.append({"engine": "mjx", "device": str(jax.devices()[0]), "batch": batch,
-                     "compile_s": first - wall, "wall_s": wall,
-                     "sim_s_per_s": batch * args.seconds / wall,
-                     "unstable": int(np.isnan(np.asarray(speeds)).sum())})
+        rows.append(
+            {
+                "engine": "mjx",
+                "device": str(jax.devices()[0]),
+                "batch": batch,
+                "compile_s": first - wall,
+                "wall_s": wall,
+                "sim_s_per_s": batch * args.seconds / wall,
+                "unstable": int(np.isnan(np.asarray(speeds)).sum()),
+            }
+        )
         print(rows[-1], flush=True)
     params = np.asarray(jax.random.uniform(jax.random.key(0), (args.c_trials, d)))
     for threads in sorted({1, os.cpu_count() or 1}):
-        wall, _ = _timed(lambda p, t=threads: speeds_c(body, p, cfg, args.seconds, threads=t),
-                         params)
-        rows.append({"engine": "mujoco-c", "device": f"{threads} CPU thread(s)",
-                     "batch": args.c_trials, "compile_s": 0.0, "wall_s": wall,
-                     "sim_s_per_s": args.c_trials * args.seconds / wall, "unstable": 0})
+        wall, _ = _timed(
+            lambda p, t=threads: speeds_c(body, p, cfg, args.seconds, threads=t), params
+        )
+        rows.append(
+            {
+                "engine": "mujoco-c",
+                "device": f"{threads} CPU thread(s)",
+                "batch": args.c_trials,
+                "compile_s": 0.0,
+                "wall_s": wall,
+                "sim_s_per_s": args.c_trials * args.seconds / wall,
+                "unstable": 0,
+            }
+        )
         print(rows[-1], flush=True)
-    meta = {"robot": args.robot, "seconds": args.seconds, "timestep": cfg.timestep,
-            "host": platform.node(), "cpu_count": os.cpu_count(), "jax": jax.__version__}
+    meta = {
+        "robot": args.robot,
+        "seconds": args.seconds,
+        "timestep": cfg.timestep,
+        "host": platform.node(),
+        "cpu_count": os.cpu_count(),
+        "jax": jax.__version__,
+    }
     print(f"\n{args.robot}, {args.seconds:g} s trials, dt {cfg.timestep} s, {meta['jax']}")
     print("| engine | device | batch | compile (s) | wall (s) | sim s / wall s |")
     print("|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['engine']} | {r['device']} | {r['batch']} | {r['compile_s']:.1f} "
-              f"| {r['wall_s']:.2f} | {r['sim_s_per_s']:,.0f} |")
+        print(
+            f"| {r['engine']} | {r['device']} | {r['batch']} | {r['compile_s']:.1f} "
+            f"| {r['wall_s']:.2f} | {r['sim_s_per_s']:,.0f} |"
+        )
     if args.out:
         with open(args.out, "w") as f:
             json.dump({"meta": meta, "rows": rows}, f, indent=1)

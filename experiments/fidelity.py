@@ -2,7 +2,7 @@
 
 Two phases, so that the MJX part can run on the GPU and the reference on any CPU:
 
-    python experiments/fidelity.py mjx --out fidelity_mjx.json          # GPU: pick and run controllers
+    python experiments/fidelity.py mjx --out fidelity_mjx.json   # GPU: pick and run controllers
     python experiments/fidelity.py reference fidelity_mjx.json --out docs/fidelity.json
 
 Controllers per robot: `--random` uniform random ones, plus the `--good` fastest of
@@ -53,17 +53,23 @@ def run_mjx(args: argparse.Namespace) -> None:
             "search_best": float(np.nanmax(cand_speed)),
             "wall_s": time.time() - t0,
         }
-        print(f"{name}: d={d} mjx mean {np.nanmean(mjx_speed):.3f} cm/s "
-              f"search best {np.nanmax(cand_speed):.2f} ({time.time() - t0:.0f} s)", flush=True)
+        print(
+            f"{name}: d={d} mjx mean {np.nanmean(mjx_speed):.3f} cm/s "
+            f"search best {np.nanmax(cand_speed):.2f} ({time.time() - t0:.0f} s)",
+            flush=True,
+        )
     with open(args.out, "w") as f:
         json.dump(out, f)
 
 
 def _summary(ref: np.ndarray, other: np.ndarray) -> dict[str, float]:
     rel = (np.nanmean(other) - np.nanmean(ref)) / np.nanmean(ref)
-    return {"mean": float(np.nanmean(other)), "rel_diff": float(rel),
-            "spearman": float(stats.spearmanr(ref, other, nan_policy="omit").statistic),
-            "unstable": int(np.isnan(other).sum())}
+    return {
+        "mean": float(np.nanmean(other)),
+        "rel_diff": float(rel),
+        "spearman": float(stats.spearmanr(ref, other, nan_policy="omit").statistic),
+        "unstable": int(np.isnan(other).sum()),
+    }
 
 
 def run_reference(args: argparse.Namespace) -> None:
@@ -77,24 +83,36 @@ def run_reference(args: argparse.Namespace) -> None:
         ref = speeds_c(body, params, REFERENCE, data["seconds"])
         fast_c = speeds_c(body, params, SimConfig(), data["seconds"])
         mjx_speed = np.asarray(r["mjx"], dtype=float)
-        rows[name] = {"reference_mean": float(np.nanmean(ref)), "reference": ref.tolist(),
-                      "mjx": _summary(ref, mjx_speed), "c_fast": _summary(ref, fast_c)}
+        rows[name] = {
+            "reference_mean": float(np.nanmean(ref)),
+            "reference": ref.tolist(),
+            "mjx": _summary(ref, mjx_speed),
+            "c_fast": _summary(ref, fast_c),
+        }
         good = np.asarray(r["kind"]) == "good"
         rows[name]["good_reference_mean"] = float(np.nanmean(ref[good]))
         rows[name]["good_mjx_mean"] = float(np.nanmean(mjx_speed[good]))
         print(f"{name}: reference {time.time() - t0:.0f} s", flush=True)
     med = float(np.median([abs(r["mjx"]["rel_diff"]) for r in rows.values()]))
-    result = {"source": data["device"], "seconds": data["seconds"], "robots": rows,
-              "median_abs_rel_diff_mjx": med}
+    result = {
+        "source": data["device"],
+        "seconds": data["seconds"],
+        "robots": rows,
+        "median_abs_rel_diff_mjx": med,
+    }
     with open(args.out, "w") as f:
         json.dump(result, f, indent=1)
-    print(f"\n| robot | reference C (cm/s) | MJX fast (cm/s) | diff | Spearman | C fast (cm/s) "
-          f"| diff | good gaits ref / MJX (cm/s) |\n|---|---|---|---|---|---|---|---|")
+    print(
+        "\n| robot | reference C (cm/s) | MJX fast (cm/s) | diff | Spearman | C fast (cm/s) "
+        "| diff | good gaits ref / MJX (cm/s) |\n|---|---|---|---|---|---|---|---|"
+    )
     for name, r in rows.items():
         m, c = r["mjx"], r["c_fast"]
-        print(f"| {name} | {r['reference_mean']:.3f} | {m['mean']:.3f} | {m['rel_diff']:+.1%} "
-              f"| {m['spearman']:.2f} | {c['mean']:.3f} | {c['rel_diff']:+.1%} "
-              f"| {r['good_reference_mean']:.2f} / {r['good_mjx_mean']:.2f} |")
+        print(
+            f"| {name} | {r['reference_mean']:.3f} | {m['mean']:.3f} | {m['rel_diff']:+.1%} "
+            f"| {m['spearman']:.2f} | {c['mean']:.3f} | {c['rel_diff']:+.1%} "
+            f"| {r['good_reference_mean']:.2f} / {r['good_mjx_mean']:.2f} |"
+        )
     print(f"\nmedian |relative difference| MJX fast vs reference: {med:.1%}")
 
 

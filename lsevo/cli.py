@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -108,8 +109,13 @@ def summary(speeds: np.ndarray) -> dict:
     ok = speeds[np.isfinite(speeds)]
     stat = {"n": int(speeds.size), "unstable": int(speeds.size - ok.size)}
     if ok.size:
-        stat.update(mean=float(ok.mean()), std=float(ok.std()), min=float(ok.min()),
-                    median=float(np.median(ok)), max=float(ok.max()))
+        stat.update(
+            mean=float(ok.mean()),
+            std=float(ok.std()),
+            min=float(ok.min()),
+            median=float(np.median(ok)),
+            max=float(ok.max()),
+        )
     return stat
 
 
@@ -131,14 +137,20 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     elif args.random < 1:
         raise UsageError("--random needs a positive number of controllers")
     else:
-        params = np.asarray(jax.random.uniform(jax.random.key(args.seed),
-                                               (args.random, net.num_params)))
+        params = np.asarray(
+            jax.random.uniform(jax.random.key(args.seed), (args.random, net.num_params))
+        )
     t0 = time.perf_counter()
     speeds = np.asarray(make_trial(body, cfg, args.seconds, args.neighbours)(params))
     wall = time.perf_counter() - t0
     speed_list = [float(v) if np.isfinite(v) else None for v in speeds]  # JSON has no NaN
-    result = {"robot": name, "seconds": args.seconds, "speeds": speed_list,
-              "summary": summary(speeds), "wall_s": wall}
+    result = {
+        "robot": name,
+        "seconds": args.seconds,
+        "speeds": speed_list,
+        "summary": summary(speeds),
+        "wall_s": wall,
+    }
     if args.json:
         print(json.dumps(result, indent=1))
         return
@@ -147,17 +159,54 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     st = result["summary"]
     line = f"{name}: {st['n']} trials of {args.seconds:g} s, {st['unstable']} unstable"
     if "mean" in st:
-        line += (f"; speed mean {st['mean']:.3f} std {st['std']:.3f} min {st['min']:.3f} "
-                 f"median {st['median']:.3f} max {st['max']:.3f} cm/s")
+        line += (
+            f"; speed mean {st['mean']:.3f} std {st['std']:.3f} min {st['min']:.3f} "
+            f"median {st['median']:.3f} max {st['max']:.3f} cm/s"
+        )
     print(f"{line} ({wall:.1f} s wall, compilation included)")
+
+
+def cmd_run(args: argparse.Namespace) -> None:
+    from lsevo import config, experiment
+
+    try:
+        cfg = config.load(args.config)
+        done = experiment.run(cfg, args.out, show_progress=not args.quiet)
+    except (config.ConfigError, experiment.ExperimentError) as e:
+        raise UsageError(str(e)) from e
+    state = "interrupted; rerun the same command to resume" if done.interrupted else "done"
+    print(
+        f"{args.out}: {state}: {done.finished_runs}/{done.total_runs} runs finished, "
+        f"{done.evaluations} evaluations, {done.ticks} ticks, {done.wall_s:.1f} s, "
+        f"lane utilisation {done.lane_utilisation:.0%}"
+    )
+
+
+def cmd_report(args: argparse.Namespace) -> None:
+    from lsevo import report, results
+
+    if args.out is None and len(args.dirs) > 1:
+        raise UsageError("several result directories need --out REPORT_DIR")
+    out = Path(args.out) if args.out else Path(args.dirs[0]) / "report"
+    try:
+        frame, manifest = results.load(args.dirs)
+        axes = [name.strip() for name in args.traits.split(",")]
+        written = report.write(frame, manifest, out, axes, args.dirs)
+    except (ValueError, OSError) as e:  # results.ResultsError is a ValueError
+        raise UsageError(str(e)) from e
+    print("\n".join(map(str, written)))
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="lsevo", description="Lifetime learning for modular robots.")
     sub = p.add_subparsers(dest="command", required=True)
     neighbours = argparse.ArgumentParser(add_help=False)
-    neighbours.add_argument("--neighbours", choices=cpg.RULES, default="within2",
-                            help="CPG neighbour rule: within2 (paper) or exactly2 (authors' code)")
+    neighbours.add_argument(
+        "--neighbours",
+        choices=cpg.RULES,
+        default="within2",
+        help="CPG neighbour rule: within2 (paper) or exactly2 (authors' code)",
+    )
     r = sub.add_parser("robots", parents=[neighbours], help="list the test suite")
     r.add_argument("--json", action="store_true")
     r.add_argument("--extra", action="store_true", help="include ant and park")
@@ -175,11 +224,42 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate)
+    run = sub.add_parser("run", help="start or resume an experiment (TOML config)")
+    run.add_argument("config", help="experiment TOML, e.g. experiments/quick.toml")
+    run.add_argument("--out", required=True, metavar="DIR", help="results directory")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=cmd_run)
+    rep = sub.add_parser("report", help="report on an experiment's results (Markdown, HTML, JSON)")
+    rep.add_argument(
+        "dirs",
+        nargs="+",
+        metavar="DIR",
+        help="results directory; several are read as one experiment",
+    )
+    rep.add_argument("--out", metavar="REPORT_DIR", help="where to write (default DIR/report)")
+    rep.add_argument(
+        "--traits",
+        default="joints,symmetry",
+        metavar="X,Y",
+        help="the landscape's two traits (default joints,symmetry)",
+    )
+    rep.set_defaults(func=cmd_report)
     return p
+
+
+def _compilation_cache() -> None:
+    """Keep compiled rollouts across processes (a resume or a rerun then starts in seconds)."""
+    import jax
+
+    default = Path.home() / ".cache" / "lsevo" / "jax"
+    jax.config.update("jax_compilation_cache_dir", os.environ.get("LSEVO_JAX_CACHE", str(default)))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    if args.command in ("run", "evaluate"):
+        _compilation_cache()
     try:
         args.func(args)
     except UsageError as e:

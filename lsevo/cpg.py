@@ -47,18 +47,52 @@ def network(body: Module, rule: Rule = "within2") -> Network:
     return Network(len(hinges), tuple(pairs))
 
 
-def system_matrix(net: Network, params: jax.Array) -> jax.Array:
+class Wiring(NamedTuple):
+    """A network as index arrays into a parameter vector: paddable, so robots can be stacked.
+
+    Padded hinges and pairs have mask False and contribute nothing (their weights are 0).
+    """
+
+    hinge_param: jax.Array  # (n,) int: index of hinge i's w_xy in the parameter vector
+    hinge_mask: jax.Array  # (n,) bool
+    pair_i: jax.Array  # (m,) int
+    pair_j: jax.Array  # (m,) int
+    pair_param: jax.Array  # (m,) int: index of the pair's w_xixj
+    pair_mask: jax.Array  # (m,) bool
+
+
+def wiring(net: Network, max_hinges: int | None = None, max_pairs: int | None = None) -> Wiring:
+    """Index arrays of `net`, padded to `max_hinges` oscillators and `max_pairs` connections."""
+    n, m = net.num_hinges, len(net.pairs)
+    max_hinges, max_pairs = max_hinges or n, max_pairs if max_pairs is not None else m
+    if max_hinges < n or max_pairs < m:
+        raise ValueError(
+            f"cannot pad a network of {n} hinges, {m} pairs to {max_hinges}, {max_pairs}"
+        )
+    pairs = np.zeros((max_pairs, 2), np.int32)
+    pairs[:m] = np.array(net.pairs, np.int32).reshape(m, 2)
+    pad = np.arange(max_pairs) < m
+    return Wiring(
+        hinge_param=jnp.asarray(np.where(np.arange(max_hinges) < n, np.arange(max_hinges), 0)),
+        hinge_mask=jnp.asarray(np.arange(max_hinges) < n),
+        pair_i=jnp.asarray(pairs[:, 0]),
+        pair_j=jnp.asarray(pairs[:, 1]),
+        pair_param=jnp.asarray(np.where(pad, n + np.arange(max_pairs), 0).astype(np.int32)),
+        pair_mask=jnp.asarray(pad),
+    )
+
+
+def system_matrix(w: Wiring, params: jax.Array) -> jax.Array:
     """M (2n x 2n) of ds/dt = M s from a parameter vector in [0, 1]^d."""
-    n = net.num_hinges
-    w = 2.0 * params - 1.0
-    w_xy, w_pair = w[:n], w[n:]
-    coupling = jnp.zeros((n, n), w.dtype)
-    if net.pairs:
-        i, j = np.array(net.pairs).T
-        # Row: receiving oscillator. x_i drives x_j with w_xixj; x_j drives x_i with -w_xixj.
-        coupling = coupling.at[j, i].set(w_pair).at[i, j].set(-w_pair)
+    weights = 2.0 * params - 1.0
+    w_xy = jnp.where(w.hinge_mask, weights[w.hinge_param], 0.0)
+    w_pair = jnp.where(w.pair_mask, weights[w.pair_param], 0.0)
+    n = w.hinge_mask.shape[0]
+    # Row: receiving oscillator. x_i drives x_j with w_xixj; x_j drives x_i with -w_xixj.
+    coupling = jnp.zeros((n, n), weights.dtype)
+    coupling = coupling.at[w.pair_j, w.pair_i].add(w_pair).at[w.pair_i, w.pair_j].add(-w_pair)
     diag = jnp.diag(w_xy)
-    return jnp.block([[coupling, -diag], [diag, jnp.zeros((n, n), w.dtype)]])
+    return jnp.block([[coupling, -diag], [diag, jnp.zeros((n, n), weights.dtype)]])
 
 
 def initial_state(num_hinges: int, dtype=jnp.float32) -> jax.Array:
@@ -81,11 +115,12 @@ def output(s: jax.Array) -> jax.Array:
     return jnp.tanh(s[: s.shape[0] // 2])
 
 
-def trajectory(net: Network, params: jax.Array, steps: int, h: float) -> jax.Array:
+def trajectory(w: Wiring, params: jax.Array, steps: int, h: float) -> jax.Array:
     """States at the start of each of `steps` control periods, shape (steps, 2n), via lax.scan."""
-    m = system_matrix(net, params)
+    m = system_matrix(w, params)
 
     def step(s, _):
         return rk4_step(m, s, h), s
 
-    return jax.lax.scan(step, initial_state(net.num_hinges, params.dtype), None, length=steps)[1]
+    init = initial_state(w.hinge_mask.shape[0], params.dtype)
+    return jax.lax.scan(step, init, None, length=steps)[1]

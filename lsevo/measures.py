@@ -91,21 +91,17 @@ def robot_measures(results: pd.DataFrame, budget: int = PAPER_BUDGET) -> pd.Data
     """
     run_table = runs(results, budget)
     _check_finished(run_table, budget)
-    done = run_table[run_table["finished"]].groupby(["learner", "robot"])
+    finished = run_table["finished"]
+    done = run_table[finished].groupby(["learner", "robot"])
     best, steps = done["best_fitness"], done["evaluations_to_solution"]
     measures = pd.DataFrame(
-        {
-            "mbf": best.mean(),
-            "mbf_std": best.std(),
-            "aes": steps.mean(),
-            "aes_std": steps.std(),
-            "runs": done.size(),
-        }
+        {"mbf": best.mean(), "mbf_std": best.std(), "aes": steps.mean(), "aes_std": steps.std()}
     )
-    partial = (~run_table["finished"]).groupby([run_table["learner"], run_table["robot"]]).sum()
-    measures = measures.reindex(partial.index)
-    measures["runs"] = measures["runs"].fillna(0).astype(int)
-    measures["partial_runs"] = partial.astype(int)
+    pairs = [run_table["learner"], run_table["robot"]]
+    counts = pd.DataFrame(
+        {"runs": finished.groupby(pairs).sum(), "partial_runs": (~finished).groupby(pairs).sum()}
+    )
+    measures = measures.reindex(counts.index).join(counts.astype(int))
     return measures
 
 

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 with contextlib.redirect_stdout(io.StringIO()):  # MJX prints to stdout when warp is absent
-    from mujoco import mjx
+    from mujoco import mjx  # noqa: F401  (re-exported: import mjx from here)
 
 from lsevo.body import Module, hinge_paths, walk
 
@@ -73,7 +73,9 @@ class SimConfig:
         if self.integrator not in ("RK4", "Euler", "implicitfast"):
             raise ValueError(f"SimConfig: unknown integrator {self.integrator!r}")
         if self.collision not in ("spheres", "boxes"):
-            raise ValueError(f"SimConfig: collision must be 'spheres' or 'boxes', not {self.collision!r}")
+            raise ValueError(
+                f"SimConfig: collision must be 'spheres' or 'boxes', not {self.collision!r}"
+            )
 
     @property
     def substeps(self) -> int:
@@ -128,25 +130,47 @@ class _Builder:
         self.cfg = cfg
         self.parts = 0
 
-    def part(self, body: ET.Element, frame: np.ndarray, centre_x: float, size, mass: float,
-             collides: bool) -> None:
+    def part(
+        self,
+        body: ET.Element,
+        frame: np.ndarray,
+        centre_x: float,
+        size,
+        mass: float,
+        collides: bool,
+    ) -> None:
         """A box part centred `centre_x` along the frame's x; mass from the box, contact per cfg."""
         pose = frame @ _pose((centre_x, 0.0, 0.0), np.eye(3))
         half = np.asarray(size) / 2
         boxes_touch = collides and self.cfg.collision == "boxes"
-        ET.SubElement(body, "geom", {
-            "name": f"part{self.parts}", "type": "box", "size": _fmt(half), "mass": f"{mass:.9g}",
-            "pos": _fmt(pose[:3, 3]), "quat": _fmt(_quat(pose[:3, :3])),
-            **self._contact(boxes_touch),
-        })
+        ET.SubElement(
+            body,
+            "geom",
+            {
+                "name": f"part{self.parts}",
+                "type": "box",
+                "size": _fmt(half),
+                "mass": f"{mass:.9g}",
+                "pos": _fmt(pose[:3, 3]),
+                "quat": _fmt(_quat(pose[:3, :3])),
+                **self._contact(boxes_touch),
+            },
+        )
         if collides and self.cfg.collision == "spheres":
             r = min(self.cfg.corner_radius, *half)
             for corner in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3):
                 centre = pose @ np.append(corner * (half - r), 1.0)
-                ET.SubElement(body, "geom", {
-                    "type": "sphere", "size": f"{r:.9g}", "mass": "0", "pos": _fmt(centre[:3]),
-                    **self._contact(True),
-                })
+                ET.SubElement(
+                    body,
+                    "geom",
+                    {
+                        "type": "sphere",
+                        "size": f"{r:.9g}",
+                        "mass": "0",
+                        "pos": _fmt(centre[:3]),
+                        **self._contact(True),
+                    },
+                )
         self.parts += 1
 
     def _contact(self, touches: bool) -> dict[str, str]:
@@ -164,17 +188,28 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
     """The MJCF XML of a robot on a flat plane, one hinge joint and servo per active hinge."""
     root = ET.Element("mujoco", {"model": name})
     ET.SubElement(root, "compiler", {"angle": "radian", "autolimits": "true"})
-    ET.SubElement(root, "option", {
-        "timestep": f"{cfg.timestep:.9g}", "integrator": cfg.integrator, "solver": cfg.solver,
-        "iterations": str(cfg.iterations), "ls_iterations": str(cfg.ls_iterations),
-        "cone": cfg.cone, "gravity": "0 0 -9.81",
-    })
+    ET.SubElement(
+        root,
+        "option",
+        {
+            "timestep": f"{cfg.timestep:.9g}",
+            "integrator": cfg.integrator,
+            "solver": cfg.solver,
+            "iterations": str(cfg.iterations),
+            "ls_iterations": str(cfg.ls_iterations),
+            "cone": cfg.cone,
+            "gravity": "0 0 -9.81",
+        },
+    )
     default = ET.SubElement(ET.SubElement(root, "default"), "geom")
     default.set("friction", _fmt(cfg.friction))
     default.set("condim", "3")
     world = ET.SubElement(root, "worldbody")
-    ET.SubElement(world, "geom", {"name": "floor", "type": "plane", "size": "0 0 0.05",
-                                  "contype": "1", "conaffinity": "1"})
+    ET.SubElement(
+        world,
+        "geom",
+        {"name": "floor", "type": "plane", "size": "0 0 0.05", "contype": "1", "conaffinity": "1"},
+    )
     core = ET.SubElement(world, "body", {"name": "core", "pos": _fmt((0, 0, _start_height(cfg)))})
     ET.SubElement(core, "freejoint", {"name": "root"})
     actuators = ET.SubElement(root, "actuator")
@@ -192,28 +227,49 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
         if module.kind == "brick":
             build.part(parent_body, frame, BRICK_SLOT, BRICK_SIZE, BRICK_MASS, True)
             centre = frame @ _pose((BRICK_SLOT, 0, 0), np.eye(3))
-            slots[path] = (parent_body, {f: _face(centre, BRICK_SLOT, f)
-                                         for f in ("front", "left", "right")})
+            slots[path] = (
+                parent_body,
+                {f: _face(centre, BRICK_SLOT, f) for f in ("front", "left", "right")},
+            )
         elif module.kind == "hinge":
             build.part(parent_body, frame, FRAME_X, FRAME_SIZE, FRAME_MASS, cfg.frames_collide)
             servo_pose = frame @ _pose((SERVO_X, 0, 0), np.eye(3))
             joint = joint_names[path]
-            servo = ET.SubElement(parent_body, "body", {
-                "name": joint, "pos": _fmt(servo_pose[:3, 3]),
-                "quat": _fmt(_quat(servo_pose[:3, :3])),
-            })
-            ET.SubElement(servo, "joint", {
-                "name": joint, "type": "hinge", "pos": _fmt((JOINT_X - SERVO_X, 0, 0)),
-                "axis": "0 1 0", "range": _fmt((-cfg.joint_range, cfg.joint_range)),
-                "armature": f"{cfg.armature:.9g}",
-            })
+            servo = ET.SubElement(
+                parent_body,
+                "body",
+                {
+                    "name": joint,
+                    "pos": _fmt(servo_pose[:3, 3]),
+                    "quat": _fmt(_quat(servo_pose[:3, :3])),
+                },
+            )
+            ET.SubElement(
+                servo,
+                "joint",
+                {
+                    "name": joint,
+                    "type": "hinge",
+                    "pos": _fmt((JOINT_X - SERVO_X, 0, 0)),
+                    "axis": "0 1 0",
+                    "range": _fmt((-cfg.joint_range, cfg.joint_range)),
+                    "armature": f"{cfg.armature:.9g}",
+                },
+            )
             build.part(servo, np.eye(4), 0.0, SERVO_SIZE, SERVO_MASS, True)
             build.part(servo, np.eye(4), PLATE_X, PLATE_SIZE, PLATE_MASS, True)
-            ET.SubElement(actuators, "position", {
-                "name": joint, "joint": joint, "kp": f"{cfg.kp:.9g}", "kv": f"{cfg.kv:.9g}",
-                "ctrlrange": _fmt((-cfg.joint_range, cfg.joint_range)),
-                "forcerange": _fmt((-cfg.torque_limit, cfg.torque_limit)),
-            })
+            ET.SubElement(
+                actuators,
+                "position",
+                {
+                    "name": joint,
+                    "joint": joint,
+                    "kp": f"{cfg.kp:.9g}",
+                    "kv": f"{cfg.kv:.9g}",
+                    "ctrlrange": _fmt((-cfg.joint_range, cfg.joint_range)),
+                    "forcerange": _fmt((-cfg.torque_limit, cfg.torque_limit)),
+                },
+            )
             slots[path] = (servo, {"front": _pose((HINGE_CHILD_X, 0, 0), np.eye(3))})
         else:
             raise ValueError(f"mjcf: unexpected module kind {module.kind!r} at {path}")

@@ -47,43 +47,58 @@ def _check_params(params: jax.Array, net: cpg.Network) -> None:
         )
 
 
-def _rollout(mx: mjx.Model, data0: mjx.Data, net: cpg.Network, cfg: SimConfig, periods: int,
-             params: jax.Array) -> jax.Array:
-    """Speed (cm/s, NaN if unstable) of one controller on MJX."""
-    m = cpg.system_matrix(net, params)
+def rollout(
+    mx: mjx.Model,
+    data0: mjx.Data,
+    wiring: cpg.Wiring,
+    hinge_index: jax.Array,
+    cfg: SimConfig,
+    periods: int,
+    params: jax.Array,
+) -> jax.Array:
+    """Speed (cm/s, NaN if unstable) of one controller on MJX.
+
+    Hinge i of the CPG drives actuator `hinge_index[i]`; indices >= nu (padding) are dropped,
+    so the same function serves a robot's own model and its slot in a padded batch.
+    """
+    m = cpg.system_matrix(wiring, params)
     max_delta = cfg.speed_limit * cfg.timestep
+    ctrl0 = jnp.zeros(mx.nu, params.dtype)
 
     def physics(carry, _):
         data, setpoint, target = carry
         setpoint = _slew(setpoint, target, max_delta)
-        return (mjx.step(mx, data.replace(ctrl=setpoint)), setpoint, target), None
+        ctrl = ctrl0.at[hinge_index].set(setpoint, mode="drop")
+        return (mjx.step(mx, data.replace(ctrl=ctrl)), setpoint, target), None
 
     def period(carry, _):
         data, s, setpoint, finite = carry
-        target = cpg.output(s) * cfg.joint_range
+        target = jnp.where(wiring.hinge_mask, cpg.output(s) * cfg.joint_range, 0.0)
         (data, setpoint, _), _ = jax.lax.scan(
             physics, (data, setpoint, target), None, length=cfg.substeps
         )
         finite &= jnp.isfinite(data.qpos).all() & jnp.isfinite(data.qvel).all()
         return (data, cpg.rk4_step(m, s, cfg.control_period), setpoint, finite), None
 
-    init = (data0, cpg.initial_state(net.num_hinges, params.dtype),
-            jnp.zeros(net.num_hinges, params.dtype), jnp.array(True))
+    n = wiring.hinge_mask.shape[0]
+    init = (data0, cpg.initial_state(n, params.dtype), jnp.zeros(n, params.dtype), jnp.array(True))
     (data, _, _, finite), _ = jax.lax.scan(period, init, None, length=periods)
     seconds = periods * cfg.control_period
     speed = 100.0 * jnp.linalg.norm(data.qpos[:2] - data0.qpos[:2]) / seconds
     return jnp.where(finite, speed, jnp.nan)
 
 
-def make_trial(body: Module, cfg: SimConfig = SimConfig(), seconds: float = 60.0,
-               rule: cpg.Rule = "within2") -> Callable[[jax.Array], jax.Array]:
+def make_trial(
+    body: Module, cfg: SimConfig = SimConfig(), seconds: float = 60.0, rule: cpg.Rule = "within2"
+) -> Callable[[jax.Array], jax.Array]:
     """A jitted function params (B, d) in [0, 1] -> speeds (B,) in cm/s, vmapped on MJX."""
     net = cpg.network(body, rule)
     periods = num_periods(seconds, cfg)
     model = mj_model(body, cfg)
     mx = mjx.put_model(model)
     data0 = mjx.make_data(mx)
-    run = jax.jit(jax.vmap(lambda p: _rollout(mx, data0, net, cfg, periods, p)))
+    wiring, hinges = cpg.wiring(net), jnp.arange(net.num_hinges)
+    run = jax.jit(jax.vmap(lambda p: rollout(mx, data0, wiring, hinges, cfg, periods, p)))
 
     def trial(params: jax.Array) -> jax.Array:
         params = jnp.asarray(params, jnp.float32)
@@ -97,7 +112,8 @@ def make_trial(body: Module, cfg: SimConfig = SimConfig(), seconds: float = 60.0
 
 def setpoints(net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array) -> jax.Array:
     """Servo set-points of every physics step, (periods * substeps, n), for MuJoCo C."""
-    targets = jax.vmap(cpg.output)(cpg.trajectory(net, params, periods, cfg.control_period))
+    states = cpg.trajectory(cpg.wiring(net), params, periods, cfg.control_period)
+    targets = jax.vmap(cpg.output)(states)
     max_delta = cfg.speed_limit * cfg.timestep
 
     def physics(setpoint, target):
@@ -108,26 +124,52 @@ def setpoints(net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array)
     return jax.lax.scan(physics, jnp.zeros(net.num_hinges, params.dtype), per_step)[1]
 
 
-def speeds_c(body: Module, params: np.ndarray, cfg: SimConfig, seconds: float = 60.0,
-             rule: cpg.Rule = "within2", threads: int | None = None) -> np.ndarray:
-    """The same trials stepped by MuJoCo's C simulator (float64), one thread per core."""
+def rollout_c(
+    body: Module,
+    params: np.ndarray,
+    cfg: SimConfig,
+    seconds: float = 60.0,
+    rule: cpg.Rule = "within2",
+    threads: int | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Trials in MuJoCo's C simulator (float64), one thread per core.
+
+    Returns (states (B, steps + 1, nstate): full-physics states from the reset state on,
+    speeds (B,) in cm/s, NaN where the simulation went non-finite).
+    """
     net = cpg.network(body, rule)
     params = jnp.asarray(params, jnp.float64 if jax.config.x64_enabled else jnp.float32)
     _check_params(params, net)
     periods = num_periods(seconds, cfg)
     model = mj_model(body, cfg)
-    controls = np.asarray(jax.jit(jax.vmap(
-        lambda p: setpoints(net, cfg, periods, p)))(params), dtype=np.float64)
+    controls = np.asarray(
+        jax.jit(jax.vmap(lambda p: setpoints(net, cfg, periods, p)))(params), dtype=np.float64
+    )
     data = mujoco.MjData(model)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state0 = np.zeros(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, data, state0, spec)
-    threads = threads or os.cpu_count() or 1
+    threads = min(threads or os.cpu_count() or 1, len(controls))
     datas = [mujoco.MjData(model) for _ in range(threads)]
     with mj_rollout.Rollout(nthread=threads) as pool:
         state, _ = pool.rollout(model, datas, np.tile(state0, (len(controls), 1)), controls)
+    states = np.concatenate(
+        [np.broadcast_to(state0, (len(controls), 1, len(state0))), state], axis=1
+    )
     # Full-physics state: time, then qpos (free joint first: x, y, z, quaternion, hinges).
-    xy0, xy = state0[1:3], state[:, -1, 1:3]
-    finite = np.isfinite(state).all(axis=(1, 2))
-    speed = 100.0 * np.linalg.norm(xy - xy0, axis=1) / (periods * cfg.control_period)
-    return np.where(finite, speed, np.nan)
+    finite = np.isfinite(states).all(axis=(1, 2))
+    moved = np.linalg.norm(states[:, -1, 1:3] - states[:, 0, 1:3], axis=1)
+    speed = 100.0 * moved / (periods * cfg.control_period)
+    return states, np.where(finite, speed, np.nan)
+
+
+def speeds_c(
+    body: Module,
+    params: np.ndarray,
+    cfg: SimConfig,
+    seconds: float = 60.0,
+    rule: cpg.Rule = "within2",
+    threads: int | None = None,
+) -> np.ndarray:
+    """Speeds (cm/s) of the same trials stepped by MuJoCo's C simulator; see `rollout_c`."""
+    return rollout_c(body, params, cfg, seconds, rule, threads)[1]

@@ -11,15 +11,37 @@ from lsevo.cli import main
 
 # robots.md: modules (core included), hinges, bricks.
 COUNTS = {
-    "babya": (16, 8, 7), "babyb": (21, 10, 10), "blokky": (15, 5, 9), "garrix": (15, 10, 4),
-    "gecko": (13, 6, 6), "insect": (12, 9, 2), "linkin": (15, 12, 2), "longleg": (15, 12, 2),
-    "penguin": (19, 12, 6), "pentapod": (15, 10, 4), "queen": (14, 9, 4),
-    "salamander": (25, 14, 10), "squarish": (13, 6, 6), "snake": (16, 8, 7),
-    "spider": (17, 8, 8), "stingray": (15, 9, 5), "tinlicker": (15, 8, 6), "turtle": (20, 13, 6),
-    "ww": (15, 10, 4), "zappa": (15, 11, 3),
+    "babya": (16, 8, 7),
+    "babyb": (21, 10, 10),
+    "blokky": (15, 5, 9),
+    "garrix": (15, 10, 4),
+    "gecko": (13, 6, 6),
+    "insect": (12, 9, 2),
+    "linkin": (15, 12, 2),
+    "longleg": (15, 12, 2),
+    "penguin": (19, 12, 6),
+    "pentapod": (15, 10, 4),
+    "queen": (14, 9, 4),
+    "salamander": (25, 14, 10),
+    "squarish": (13, 6, 6),
+    "snake": (16, 8, 7),
+    "spider": (17, 8, 8),
+    "stingray": (15, 9, 5),
+    "tinlicker": (15, 8, 6),
+    "turtle": (20, 13, 6),
+    "ww": (15, 10, 4),
+    "zappa": (15, 11, 3),
 }
-TRAITS = {"size", "joints", "branching", "limbs", "length_of_limbs", "coverage", "proportion",
-          "symmetry"}
+TRAITS = {
+    "size",
+    "joints",
+    "branching",
+    "limbs",
+    "length_of_limbs",
+    "coverage",
+    "proportion",
+    "symmetry",
+}
 
 
 def _json(capsys, argv):
@@ -31,8 +53,16 @@ def test_robots_json_lists_the_suite_with_robots_md_counts(capsys):
     rows = _json(capsys, ["robots", "--json"])
     assert {r["name"]: (r["modules"], r["hinges"], r["bricks"]) for r in rows} == COUNTS
     for r in rows:
-        assert set(r) == {"name", "body", "modules", "hinges", "bricks", "cpg_connections",
-                          "cpg_params", "traits"}
+        assert set(r) == {
+            "name",
+            "body",
+            "modules",
+            "hinges",
+            "bricks",
+            "cpg_connections",
+            "cpg_params",
+            "traits",
+        }
         assert set(r["traits"]) == TRAITS
         assert r["cpg_params"] == r["hinges"] + r["cpg_connections"]
 
@@ -42,8 +72,10 @@ def test_show_accepts_name_notation_and_file(capsys, tmp_path):
     assert (spider["hinges"], spider["cpg_connections"]) == (8, 10)
     same = _json(capsys, ["show", spider["body"], "--json"])
     assert {k: v for k, v in same.items() if k != "name"} == {
-        k: v for k, v in spider.items() if k != "name"}
+        k: v for k, v in spider.items() if k != "name"
+    }
     from lsevo import body, robots
+
     path = tmp_path / "mine.json"
     body.save(robots.load("gecko"), path, name="mine")
     assert _json(capsys, ["show", str(path), "--json"])["name"] == "mine"
@@ -55,15 +87,17 @@ def test_show_neighbour_rule_changes_connections(capsys):
     assert (within["cpg_connections"], exactly["cpg_connections"]) == (1, 0)
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["show", "core{front: H[B], back: X}"], "column"),
-    (["show", "nosuchrobot"], "robot names"),
-    (["evaluate", "spider", "--params", "/nonexistent.json"], "cannot read"),
-    (["evaluate", "spider", "--random", "2", "--seconds", "0.3"], "control period"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["show", "core{front: H[B], back: X}"], "column"),
+        (["show", "nosuchrobot"], "robot names"),
+        (["evaluate", "spider", "--params", "/nonexistent.json"], "cannot read"),
+        (["evaluate", "spider", "--random", "2", "--seconds", "0.3"], "control period"),
+    ],
+)
 def test_user_errors_exit_2_with_a_message_and_no_traceback(argv, message):
-    r = subprocess.run([sys.executable, "-m", "lsevo.cli", *argv], capture_output=True,
-                       text=True)
+    r = subprocess.run([sys.executable, "-m", "lsevo.cli", *argv], capture_output=True, text=True)
     assert r.returncode == 2
     assert message in r.stderr and "Traceback" not in r.stderr
 
@@ -81,8 +115,7 @@ def test_params_file_is_checked(tmp_path, capsys):
 def test_evaluate_json_reports_speeds_and_summary(capsys, tmp_path):
     params = tmp_path / "p.npy"
     np.save(params, np.full((4, 18), 0.5))
-    out = _json(capsys, ["evaluate", "spider", "--params", str(params), "--seconds", "1",
-                         "--json"])
+    out = _json(capsys, ["evaluate", "spider", "--params", str(params), "--seconds", "1", "--json"])
     assert len(out["speeds"]) == 4 and out["summary"]["n"] == 4
     assert out["summary"]["unstable"] == 0
     assert out["summary"]["max"] < 0.2  # zero weights: the robot stands still

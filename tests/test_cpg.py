@@ -32,7 +32,7 @@ def test_system_matrix_layout_hand_worked():
     # Hinges 0 and 1 connected; params -> weights 2p - 1.
     net = cpg.Network(2, ((0, 1),))
     p = jnp.array([0.75, 0.25, 1.0])  # w_xy = 0.5, -0.5; w_x0x1 = 1.0
-    m = np.asarray(cpg.system_matrix(net, p))
+    m = np.asarray(cpg.system_matrix(cpg.wiring(net), p))
     expected = np.array(
         [
             # dx0 = -w_xy0 y0 - w_x0x1 x1 ; dx1 = -w_xy1 y1 + w_x0x1 x0 ; dy_i = w_xy_i x_i
@@ -56,7 +56,7 @@ def test_uncoupled_oscillator_is_harmonic_to_rk4_accuracy(p):
     # dx = -a y, dy = a x: z = x + iy obeys z' = i a z, so z(t) = z0 exp(i a t), and one RK4
     # step multiplies z by R = 1 + q + q^2/2 + q^3/6 + q^4/24 with q = i a h.
     a, h, steps = 2 * p - 1, 0.125, 480
-    traj = np.asarray(cpg.trajectory(cpg.Network(1, ()), jnp.array([p]), steps, h))
+    traj = np.asarray(cpg.trajectory(cpg.wiring(cpg.Network(1, ())), jnp.array([p]), steps, h))
     z = traj[:, 0] + 1j * traj[:, 1]
     z0 = complex(-(0.5**0.5), 0.5**0.5)
     k = np.arange(steps)
@@ -71,10 +71,23 @@ def test_uncoupled_oscillator_is_harmonic_to_rk4_accuracy(p):
 
 def test_zero_weights_hold_the_reset_state():
     net = cpg.network(robots.load("gecko"))
-    traj = np.asarray(cpg.trajectory(net, jnp.full(net.num_params, 0.5), 10, 0.125))
+    traj = np.asarray(cpg.trajectory(cpg.wiring(net), jnp.full(net.num_params, 0.5), 10, 0.125))
     np.testing.assert_allclose(traj, np.tile(np.asarray(cpg.initial_state(6)), (10, 1)))
 
 
 def test_output_is_tanh_of_x():
     s = jnp.array([0.3, -2.0, 5.0, 7.0])
     np.testing.assert_allclose(cpg.output(s), np.tanh([0.3, -2.0]), rtol=1e-6)
+
+
+def test_padded_wiring_gives_the_same_dynamics():
+    # A gecko's network padded to 9 oscillators and 12 pairs, parameters padded with junk.
+    net = cpg.network(robots.load("gecko"))
+    p = np.random.default_rng(0).uniform(size=net.num_params)
+    padded = np.concatenate([p, np.full(8, 0.9)])
+    own = np.asarray(cpg.system_matrix(cpg.wiring(net), jnp.asarray(p)))
+    big = np.asarray(cpg.system_matrix(cpg.wiring(net, 9, 12), jnp.asarray(padded)))
+    n = net.num_hinges
+    keep = list(range(n)) + list(range(9, 9 + n))
+    np.testing.assert_allclose(big[np.ix_(keep, keep)], own)
+    assert np.count_nonzero(big) == np.count_nonzero(own)

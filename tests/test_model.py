@@ -66,8 +66,12 @@ def test_robot_rests_on_the_floor():
 def test_floor_only_contacts_by_default_and_self_contacts_in_the_reference():
     fast, ref = mj_model(robots.load("snake")), mj_model(robots.load("snake"), REFERENCE)
     floor = 0
-    fast_pairs = {(g1, g2) for g1 in range(fast.ngeom) for g2 in range(fast.ngeom)
-                  if g1 < g2 and fast.geom_contype[g1] & fast.geom_conaffinity[g2]}
+    fast_pairs = {
+        (g1, g2)
+        for g1 in range(fast.ngeom)
+        for g2 in range(fast.ngeom)
+        if g1 < g2 and fast.geom_contype[g1] & fast.geom_conaffinity[g2]
+    }
     assert fast_pairs and all(floor in p for p in fast_pairs)
     assert (ref.geom_contype[1:] & ref.geom_conaffinity[1:]).all()
 

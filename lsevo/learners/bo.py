@@ -34,8 +34,8 @@ class BOConfig(base.Config):
     noise: float = 0.001  # observation-noise variance added to the Gram diagonal
     alpha: float = 3.0  # UCB = mean + alpha * std
     fitness_scale: float = 1.0  # fitness is multiplied by this before the GP sees it
-    num_candidates: int = 1024  # quasi-random points scored per acquisition
-    num_starts: int = 8  # best candidates refined by gradient ascent
+    num_candidates: int = 512  # quasi-random points scored (limbo: 500 DIRECT calls)
+    num_starts: int = 4  # best candidates refined by gradient ascent
     num_steps: int = 20  # Adam steps per refinement
     step_size: float = 0.01  # Adam learning rate in [0, 1]^d units
 

@@ -299,7 +299,7 @@ def make(config: NIPESConfig, num_dims: int, budget: int) -> base.Strategy:
         progress, cleaned, mask = base.receive(state.progress, x, fitness)
         x = jnp.asarray(x, dtype)
         updated = generation(state, x, cleaned * config.fitness_scale, mask, progress.best_x)
-        complete = jnp.sum(mask) == state.popsize  # a budget-truncated generation only counts
+        complete = jnp.sum(mask) == state.popsize  # one cut short by the budget teaches nothing
         state = jax.tree.map(lambda new, old: jnp.where(complete, new, old), updated, state)
         return state._replace(progress=progress)
 

@@ -1,0 +1,522 @@
+"""Padded batches: different bodies compiled into one MJX model whose static structure is shared.
+
+MJX vmaps only models of identical static structure (kinematic tree, joint, geom and
+actuator types and counts, contype/conaffinity, ...); positions, masses, sizes, axes and
+gains are arrays and may differ per robot. `compile` builds, for a group of bodies, one
+*union* structure that covers all of them and one padded MjModel per robot of that
+structure, then stacks them into a single `mjx.Model` whose leading axis is the robot.
+
+Union structure. A robot's own model (`lsevo.model.mjcf`) is a tree of *links* (moving
+bodies: the core, then one per active hinge); each link holds *part sets*, the geoms that
+`model._Builder.part` writes for one box (the box, plus its 8 corner spheres when it takes
+part in contacts; each set starts with a named geom). A part set's *signature* is its
+sequence of (geom type, contype, conaffinity): bricks, servos, plates and the core share
+one, hinge frames have their own unless `frames_collide`. Faces and rotations are only
+numbers (body poses), so the union is built from the shape of the link trees alone: every
+union slot below the core is a body with one hinge joint and one position servo, and holds
+per signature as many part sets as the most any robot puts there. The robots' link trees
+are added one by one, the largest first, each matched to the union so far level by level
+(children paired by a least-work assignment, `scipy.optimize.linear_sum_assignment`). A
+robot fills the slots its links map to with its own MJCF elements, attributes unchanged
+(the same geoms in the same moving body with the same contacts), the rest with padding.
+
+Inert padding, numerically (after compiling the robot's padded MJCF):
+- a spare part set in a used slot: geoms of size 1e-4 m and mass 0 at the link's origin,
+  the centre of its core or servo box, so they never touch the floor (the box would have to
+  sink half its height into it) and add nothing to the link's inertia;
+- an unused slot: its body sits at its parent's origin with the same tiny geoms, its
+  placeholder inertia (the compiler needs one) is set to mass 0 and inertia 0, its joint
+  axis to 0 (a zero-axis hinge has no motion subspace: it stays at q = 0 exactly and couples
+  to nothing), its dof armature to 1e-6 (keeps the mass matrix regular while adding little to
+  the trace of M, which MJX's solver uses to scale its tolerances), its servo's gain and
+  bias to 0 (its control does nothing);
+- then `mujoco.mj_setConst` recomputes the derived constants (subtree masses, inverse
+  weights, actuator_acc0).
+`mjx.put_model` keeps some fields as static metadata, which must agree for models to stack.
+Those MJX never reads (the "same frame" and "simple body" flags) are copied from the first
+robot; any other difference is an error naming the field.
+
+Hinges. `hinge_index[r, i]` is the union actuator of robot r's hinge i (hinge_paths order);
+union actuator a drives joint a + 1 (joint 0 is the core's free joint), qpos 7 + a, dof
+6 + a. Rows are padded with `num_actuators`, an out-of-range index that `scatter` drops, so
+padded servos get ctrl 0 (`lsevo.trial.rollout` drives a padded model this way).
+
+Cost and grouping. The work of a physics step is modelled as dofs + candidate floor
+contacts (MJX evaluates every candidate contact every step: 1 per sphere, 4 per box, 2 per
+capsule). The padding waste of a group is R * work(union) / sum of work(robot) - 1.
+`group` merges bodies greedily (the cheapest merge first) while the waste stays at or below
+`max_waste`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+from scipy.optimize import linear_sum_assignment
+
+from lsevo.body import Module, validate
+from lsevo.model import SimConfig, mj_model, mjcf
+
+Signature = tuple[tuple[str, str, str], ...]
+PartSet = tuple[ET.Element, ...]
+
+TINY = "0.0001"  # size (m) of a padding geom
+INERT_ARMATURE = 1e-6  # armature of a padding dof
+FLOOR_CONTACTS = {"sphere": 1, "capsule": 2, "box": 4}  # candidate contacts with a plane
+# mjx.Model metadata that MJX never reads; copied from the first robot so models stack.
+_DEFAULT = SimConfig()
+_UNREAD = ("body_sameframe", "geom_sameframe", "site_sameframe", "body_simple", "dof_simplenum")
+
+
+# --- links: a robot's own moving bodies, read from its MJCF ------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class _Link:
+    """One moving body of a robot's MJCF: its <body>, joint, servo, part sets, children."""
+
+    body: ET.Element
+    joint: ET.Element  # <freejoint> of the core, <joint> of a hinge
+    actuator: ET.Element | None  # the hinge's <position>; None for the core
+    parts: dict[Signature, list[PartSet]]
+    children: tuple[_Link, ...]
+    hinge: int  # index in hinge order; -1 for the core
+
+    @property
+    def num_hinges(self) -> int:
+        return sum(1 + child.num_hinges for child in self.children)
+
+
+def _part_sets(body: ET.Element) -> dict[Signature, list[PartSet]]:
+    """The body's geoms grouped into part sets (each named geom starts one), by signature."""
+    sets: list[list[ET.Element]] = []
+    for geom in body.findall("geom"):
+        if geom.get("name") is not None or not sets:
+            sets.append([])
+        sets[-1].append(geom)
+    found: dict[Signature, list[PartSet]] = {}
+    for part in sets:
+        sig = tuple((g.get("type", "sphere"), g.get("contype", "1"), g.get("conaffinity", "1"))
+                    for g in part)  # fmt: skip
+        found.setdefault(sig, []).append(tuple(part))
+    return found
+
+
+def _link(body: ET.Element, actuators: dict[str, ET.Element]) -> _Link:
+    """The link tree below an MJCF <body>; hinge i is the joint named hinge{i}."""
+    joint = body.find("freejoint")
+    if joint is None:
+        joint = body.find("joint")
+    name = joint.get("name")
+    hinge = int(name.removeprefix("hinge")) if name.startswith("hinge") else -1
+    children = tuple(_link(child, actuators) for child in body.findall("body"))
+    return _Link(body, joint, actuators.get(name), _part_sets(body), children, hinge)
+
+
+def _scene(body: Module, cfg: SimConfig) -> tuple[ET.Element, _Link]:
+    """A robot's own MJCF, parsed: the scene without core and servos, and its link tree."""
+    root = ET.fromstring(mjcf(body, cfg))
+    world, servos = root.find("worldbody"), root.find("actuator")
+    core = world.find("body")
+    links = _link(core, {servo.get("joint"): servo for servo in servos})
+    world.remove(core)
+    for servo in list(servos):
+        servos.remove(servo)
+    return root, links
+
+
+def _scenes(bodies: Sequence[Module], cfg: SimConfig) -> list[tuple[ET.Element, _Link]]:
+    """_scene of every body, after checking the input."""
+    if isinstance(bodies, Module) or not len(bodies):
+        raise ValueError("need a non-empty sequence of bodies")
+    for i, body in enumerate(bodies):
+        if not isinstance(body, Module):
+            raise TypeError(f"bodies[{i}] is not a Module: {body!r}")
+        validate(body)
+    return [_scene(body, cfg) for body in bodies]
+
+
+# --- the union of several link trees, and its cost -----------------------------------------
+
+
+@dataclass(eq=False)
+class _Slot:
+    """A union slot: part sets per signature, child slots, and each robot's link there."""
+
+    counts: dict[Signature, int]
+    children: list[_Slot]
+    links: dict[int, _Link]  # robot index -> its link in this slot (absent: unused)
+
+    def preorder(self) -> list[_Slot]:
+        return [self] + [s for child in self.children for s in child.preorder()]
+
+
+def _new(link: _Link, r: int) -> _Slot:
+    """A slot tree holding robot r's link tree alone."""
+    counts = {sig: len(sets) for sig, sets in link.parts.items()}
+    return _Slot(counts, [_new(child, r) for child in link.children], {r: link})
+
+
+def _joined(counts: dict[Signature, int], link: _Link) -> dict[Signature, int]:
+    return {sig: max(counts.get(sig, 0), len(link.parts.get(sig, ())))
+            for sig in sorted({*counts, *link.parts})}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Cost:
+    """Work of one physics step of a model: dofs and candidate floor contacts."""
+
+    dofs: int
+    contacts: int
+
+    @property
+    def total(self) -> int:
+        return self.dofs + self.contacts
+
+
+def _contacts(sig: Signature) -> int:
+    """Candidate floor contacts of one part set (geoms with contype or conaffinity bit 1)."""
+    return sum(FLOOR_CONTACTS.get(t, 1) for t, ct, ca in sig if (int(ct) | int(ca)) & 1)
+
+
+def _work(counts: dict[Signature, int]) -> int:
+    """A slot's work: its hinge dof and its part sets' candidate floor contacts."""
+    return 1 + sum(n * _contacts(sig) for sig, n in counts.items())
+
+
+def _cost(root: _Slot) -> Cost:
+    """Cost of the model of a slot tree (the core's free joint has 6 dofs)."""
+    slots = root.preorder()
+    contacts = sum(n * _contacts(sig) for slot in slots for sig, n in slot.counts.items())
+    return Cost(6 + len(slots) - 1, contacts)
+
+
+def _alone(tree: _Slot | _Link) -> int:
+    """Work of a subtree by itself."""
+    slots = (_new(tree, 0) if isinstance(tree, _Link) else tree).preorder()
+    return sum(_work(slot.counts) for slot in slots)
+
+
+Match = list[tuple[int | None, int | None]]  # (slot child, link child); None: unmatched
+
+
+def _merged(slot: _Slot, link: _Link, memo: dict) -> tuple[int, Match]:
+    """Least work of a slot subtree joined with a link subtree, and its child matching."""
+    key = (id(slot), id(link))
+    if key not in memo:
+        a, b = len(slot.children), len(link.children)
+        table = np.zeros((a + b, a + b))
+        for i, child in enumerate(slot.children):
+            table[i, :b] = [_merged(child, other, memo)[0] for other in link.children]
+            table[i, b:] = _alone(child)  # slot child i keeps no link of this robot
+        table[a:, :b] = [_alone(other) for other in link.children]  # link child j: new slot
+        rows, cols = linear_sum_assignment(table)
+        match = [
+            (i if i < a else None, j if j < b else None) for i, j in zip(rows, cols, strict=True)
+        ]
+        match = [(i, j) for i, j in match if i is not None or j is not None]
+        memo[key] = (_work(_joined(slot.counts, link)) + int(table[rows, cols].sum()), match)
+    return memo[key]
+
+
+def _add(slot: _Slot, link: _Link, r: int, memo: dict) -> None:
+    """Put robot r's link tree into the slot tree along the least-work matching."""
+    match = _merged(slot, link, memo)[1]
+    slot.counts, slot.links[r] = _joined(slot.counts, link), link
+    for i, j in match:
+        if i is None:
+            slot.children.append(_new(link.children[j], r))
+        elif j is not None:
+            _add(slot.children[i], link.children[j], r, memo)
+
+
+def _union(links: Sequence[_Link]) -> _Slot:
+    """The union slot tree of the robots' link trees, added one by one, the largest first."""
+    order = sorted(range(len(links)), key=lambda r: (-_alone(links[r]), r))
+    root = _new(links[order[0]], order[0])
+    for r in order[1:]:
+        _add(root, links[r], r, {})
+    return root
+
+
+def waste(costs: Sequence[Cost], union: Cost) -> float:
+    """Padding waste of a group: len(costs) * work of the union / the robots' own work - 1."""
+    return len(costs) * union.total / sum(c.total for c in costs) - 1.0
+
+
+# --- padded models -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Templates:
+    """Elements that padding copies: a part set per signature, a hinge joint and servo."""
+
+    parts: dict[Signature, PartSet]
+    joint: ET.Element | None
+    actuator: ET.Element | None
+
+
+def _templates(root: _Slot) -> _Templates:
+    links = [link for slot in root.preorder() for link in slot.links.values()]
+    parts = {sig: sets[0] for link in reversed(links) for sig, sets in link.parts.items()}
+    hinge = next((link for link in links if link.hinge >= 0), None)
+    return _Templates(parts, hinge and hinge.joint, hinge and hinge.actuator)
+
+
+def _copy(element: ET.Element, **attrib: str) -> ET.Element:
+    """A childless copy of an element (its name dropped), attributes updated."""
+    kept = {k: v for k, v in element.attrib.items() if k != "name"}
+    return ET.Element(element.tag, {**kept, **attrib})
+
+
+def _tiny(template: PartSet) -> list[ET.Element]:
+    """Padding geoms shaped like `template`: same types and contacts, tiny, massless, at 0."""
+    return [
+        ET.Element("geom", {
+            "type": g.get("type", "sphere"), "contype": g.get("contype", "1"),
+            "conaffinity": g.get("conaffinity", "1"), "mass": "0",
+            "size": " ".join([TINY] * len(g.get("size").split())),
+        })
+        for g in template
+    ]  # fmt: skip
+
+
+def _emit(
+    slot: _Slot, r: int, names: dict[int, str], templates: _Templates, servos: ET.Element
+) -> ET.Element:
+    """Robot r's padded MJCF <body> of a slot and its children; their servos go to `servos`."""
+    link, name = slot.links.get(r), names[id(slot)]
+    body = ET.Element("body", {"name": name})
+    if link is not None:
+        body.attrib.update(_copy(link.body, name=name).attrib)
+        body.append(_copy(link.joint, name=name))
+    else:
+        ET.SubElement(body, "inertial", {"pos": "0 0 0", "mass": "1", "diaginertia": "1 1 1"})
+        body.append(_copy(templates.joint, name=name))
+    if body[-1].tag == "joint":
+        servo = link.actuator if link is not None else templates.actuator
+        servos.append(_copy(servo, name=name, joint=name))
+    for sig, count in slot.counts.items():
+        own = link.parts.get(sig, []) if link is not None else []
+        body.extend(_copy(geom) for part in own for geom in part)
+        for _ in range(count - len(own)):
+            body.extend(_tiny(templates.parts[sig]))
+    body.extend(_emit(child, r, names, templates, servos) for child in slot.children)
+    return body
+
+
+def _padded_model(
+    scene: ET.Element, root: _Slot, r: int, names: dict[int, str], templates: _Templates
+) -> mujoco.MjModel:
+    """Compile robot r's padded MJCF, then make its unused slots inert (module docstring)."""
+    scene.find("worldbody").append(_emit(root, r, names, templates, scene.find("actuator")))
+    model = mujoco.MjModel.from_xml_string(ET.tostring(scene, encoding="unicode"))
+    for slot in root.preorder()[1:]:
+        if r not in slot.links:
+            name = names[id(slot)]
+            body, joint, servo = model.body(name).id, model.joint(name).id, model.actuator(name).id
+            model.body_mass[body], model.body_inertia[body] = 0.0, 0.0
+            model.jnt_axis[joint] = 0.0
+            model.dof_armature[model.jnt_dofadr[joint]] = INERT_ARMATURE
+            model.actuator_gainprm[servo], model.actuator_biasprm[servo] = 0.0, 0.0
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    return model
+
+
+def _check_structure(first: mjx.Model, models: Sequence[mujoco.MjModel]) -> None:
+    """Raise if the models differ in a field that mjx.Model keeps as static metadata."""
+    for f in dataclasses.fields(first):
+        if f.name in _UNREAD or not isinstance(getattr(first, f.name), np.ndarray):
+            continue
+        for r, model in enumerate(models[1:], 1):
+            if not np.array_equal(getattr(model, f.name), getattr(models[0], f.name)):
+                raise ValueError(f"padded models differ in static field {f.name} (robot {r})")
+    for r, model in enumerate(models[1:], 1):
+        if not np.array_equal(model.dof_frictionloss > 0, models[0].dof_frictionloss > 0):
+            raise ValueError(f"padded models differ in dof_hasfrictionloss (robot {r})")
+
+
+def _put(first: mjx.Model, model: mujoco.MjModel) -> mjx.Model:
+    """`model` as an mjx.Model with `first`'s static metadata (put_model's numeric fields).
+
+    mjx.put_model checks every geom pair in Python, seconds for a large union; the padded
+    models share their structure, so only the first one goes through it.
+    """
+
+    def numeric(source: object, like: object) -> dict[str, np.ndarray]:
+        arrays = {}
+        for f in dataclasses.fields(like):
+            old = getattr(like, f.name)
+            if isinstance(old, jax.Array):
+                new = np.asarray(getattr(source, f.name)).reshape(old.shape)
+                arrays[f.name] = new.astype(old.dtype)
+        return arrays
+
+    stat = first.stat.replace(**numeric(model.stat, first.stat))
+    return first.replace(**numeric(model, first), stat=stat)
+
+
+def _stack(trees: Sequence) -> object:
+    """Stack pytrees of identical structure along a new leading axis."""
+    return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *trees)
+
+
+def _stack_models(models: Sequence[mujoco.MjModel]) -> mjx.Model:
+    """One mjx.Model, leading axis = robot, of models that share their structure."""
+    first = mjx.put_model(models[0])
+    _check_structure(first, models)
+    return _stack([_put(first, model) for model in models])
+
+
+@dataclass(frozen=True)
+class PaddedBatch:
+    """Bodies compiled to one union structure; index r is bodies[r] everywhere."""
+
+    bodies: tuple[Module, ...]
+    cfg: SimConfig
+    mj_models: tuple[mujoco.MjModel, ...]  # padded, one per robot, for MuJoCo C
+    mjx_model: mjx.Model  # the padded models stacked, leading axis = robot
+    hinge_index: np.ndarray  # (robots, max hinges) int32 union actuators, padded num_actuators
+    num_hinges: np.ndarray  # (robots,) int32
+    cost: Cost  # of the union
+    costs: tuple[Cost, ...]  # of each robot's own model
+
+    @property
+    def num_actuators(self) -> int:
+        return self.mj_models[0].nu
+
+    @property
+    def max_hinges(self) -> int:
+        return self.hinge_index.shape[1]
+
+    @property
+    def hinge_mask(self) -> np.ndarray:
+        """(robots, max hinges) bool: True where hinge_index is a real hinge."""
+        return np.arange(self.max_hinges) < self.num_hinges[:, None]
+
+    @property
+    def waste(self) -> float:
+        return waste(self.costs, self.cost)
+
+    def initial_data(self) -> mjx.Data:
+        """Each robot's reset state, stacked (leading axis = robot)."""
+        return jax.vmap(mjx.make_data)(self.mjx_model)
+
+
+def compile(bodies: Sequence[Module], cfg: SimConfig = _DEFAULT) -> PaddedBatch:
+    """One padded batch of these bodies: union structure, per-robot models, hinge maps."""
+    scenes = _scenes(bodies, cfg)
+    root = _union([link for _, link in scenes])
+    slots = root.preorder()
+    names = {id(slot): "core" if k == 0 else f"slot{k - 1}" for k, slot in enumerate(slots)}
+    templates = _templates(root)
+    num_hinges = np.array([link.num_hinges for _, link in scenes], np.int32)
+    index = np.full((len(bodies), num_hinges.max()), len(slots) - 1, np.int32)
+    models = []
+    for r, (scene, _) in enumerate(scenes):
+        models.append(_padded_model(scene, root, r, names, templates))
+        for k, slot in enumerate(slots[1:]):
+            if r in slot.links:
+                index[r, slot.links[r].hinge] = k
+    return PaddedBatch(
+        bodies=tuple(bodies), cfg=cfg, mj_models=tuple(models),
+        mjx_model=_stack_models(models), hinge_index=index, num_hinges=num_hinges,
+        cost=_cost(root), costs=tuple(_cost(_new(link, 0)) for _, link in scenes),
+    )  # fmt: skip
+
+
+def single(body: Module, cfg: SimConfig = _DEFAULT) -> PaddedBatch:
+    """A robot's own, unpadded model (lsevo.model.mj_model) as a batch of one."""
+    ((_, link),) = _scenes([body], cfg)
+    model = mj_model(body, cfg)
+    cost = _cost(_new(link, 0))
+    return PaddedBatch(
+        bodies=(body,), cfg=cfg, mj_models=(model,), mjx_model=_stack([mjx.put_model(model)]),
+        hinge_index=np.arange(model.nu, dtype=np.int32)[None],
+        num_hinges=np.array([model.nu], np.int32), cost=cost, costs=(cost,),
+    )  # fmt: skip
+
+
+# --- grouping ----------------------------------------------------------------------------
+
+
+def costs(bodies: Sequence[Module], cfg: SimConfig = _DEFAULT) -> tuple[Cost, tuple[Cost, ...]]:
+    """Cost of the union of these bodies and of each body's own model, without compiling."""
+    links = [link for _, link in _scenes(bodies, cfg)]
+    return _cost(_union(links)), tuple(_cost(_new(link, 0)) for link in links)
+
+
+def group(
+    bodies: Sequence[Module], cfg: SimConfig = _DEFAULT, max_waste: float = 0.25
+) -> list[list[int]]:
+    """Split bodies into groups (lists of indices) whose padded unions waste <= max_waste.
+
+    Agglomerative: from singletons, repeatedly merge the two groups whose union wastes
+    least while that waste is at most max_waste. Groups are sorted by their first index.
+    """
+    if not max_waste >= 0:
+        raise ValueError(f"max_waste must be >= 0, got {max_waste}")
+    links = [link for _, link in _scenes(bodies, cfg)]
+    own = [_cost(_new(link, 0)) for link in links]
+    groups = {i: [i] for i in range(len(bodies))}
+
+    def merged_waste(a: int, b: int) -> float:
+        members = groups[a] + groups[b]
+        return waste([own[i] for i in members], _cost(_union([links[i] for i in members])))
+
+    pairs = {(a, b): merged_waste(a, b) for a in groups for b in groups if a < b}
+    while pairs:
+        (a, b), best = min(pairs.items(), key=lambda item: (item[1], item[0]))
+        if best > max_waste:
+            break
+        groups[a] += groups.pop(b)
+        pairs = {p: w for p, w in pairs.items() if a not in p and b not in p}
+        pairs.update({(min(a, c), max(a, c)): merged_waste(min(a, c), max(a, c))
+                      for c in groups if c != a})  # fmt: skip
+    return sorted(sorted(members) for members in groups.values())
+
+
+# --- stepping a padded batch with given controls ------------------------------------------
+
+
+def scatter(hinge_index: jax.Array, values: jax.Array, num_actuators: int) -> jax.Array:
+    """One robot's control vector (num_actuators,) from its per-hinge values (max hinges,)."""
+    return jnp.zeros(num_actuators, values.dtype).at[hinge_index].set(values, mode="drop")
+
+
+def simulate(
+    mx: mjx.Model, data0: mjx.Data, hinge_index: jax.Array, controls: jax.Array, every: int = 1
+) -> jax.Array:
+    """qpos after every `every`-th step, (steps // every, nq), of one robot's (padded) model.
+
+    Steps from data0 with per-hinge controls (steps, max hinges): hinge i's servo (actuator
+    hinge_index[i]) gets controls[:, i], padded servos 0.
+    """
+
+    def step(data, ctrl):
+        data = mjx.step(mx, data.replace(ctrl=scatter(hinge_index, ctrl, mx.nu)))
+        return data, None
+
+    def block(data, ctrls):
+        data = jax.lax.scan(step, data, ctrls)[0]
+        return data, data.qpos
+
+    blocks = controls[: len(controls) // every * every].reshape(-1, every, controls.shape[-1])
+    return jax.lax.scan(block, data0, blocks)[1]
+
+
+def make_simulate(every: int = 1) -> Callable[..., jax.Array]:
+    """`simulate` jitted and vmapped over robots, then runs: (mx, data0, hinge_index, controls)
+    of a batch (PaddedBatch.mjx_model, .initial_data(), .hinge_index) and controls (robots,
+    runs, steps, max hinges) -> qpos (robots, runs, steps // every, nq)."""
+    one = partial(simulate, every=every)
+    return jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, None, None, 0))))

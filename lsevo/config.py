@@ -1,0 +1,207 @@
+"""Experiment configuration: a TOML file read into frozen dataclasses, checked up front.
+
+    [experiment]                      # required
+    learners = ["bo", "nipes", "revde"]
+    robots = "suite"                  # or a list of suite names / compact-notation bodies
+    repetitions = 30
+    budget = 300
+    trial_seconds = 60.0
+    seed = 0
+
+    [learners.nipes]                  # optional: overrides of a learner's settings
+    threshold_unit = "cm/s"
+
+    [simulation]                      # optional: overrides of lsevo.model.SimConfig
+    timestep = 0.005
+
+    [controller]                      # optional
+    neighbours = "within2"            # or "exactly2" (the authors' code)
+
+    [engine]                          # optional
+    checkpoint_every = 1              # ticks between checkpoints (1: lose at most one tick)
+    lane_growth = 2                   # lane counts are 8 * lane_growth^k: larger, fewer compiles
+
+Every mistake is a ConfigError that names the file and the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lsevo import cpg, learners, robots
+from lsevo.body import BodyError
+from lsevo.model import SimConfig
+
+
+class ConfigError(ValueError):
+    """A malformed or impossible experiment configuration."""
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What to run: learners x robots x repetitions, each a run of `budget` trials."""
+
+    learners: tuple[str, ...]
+    robots: tuple[str, ...]
+    repetitions: int
+    budget: int
+    trial_seconds: float
+    seed: int = 0
+    learner_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    simulation: dict[str, Any] = field(default_factory=dict)
+    neighbours: str = "within2"
+    checkpoint_every: int = 1
+    lane_growth: int = 2
+
+    @property
+    def sim(self) -> SimConfig:
+        return SimConfig(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in self.simulation.items()}
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML structure back, as plain data (for the manifest and resume checks)."""
+        return {
+            "experiment": {
+                "learners": list(self.learners),
+                "robots": list(self.robots),
+                "repetitions": self.repetitions,
+                "budget": self.budget,
+                "trial_seconds": self.trial_seconds,
+                "seed": self.seed,
+            },
+            "learners": self.learner_overrides,
+            "simulation": self.simulation,
+            "controller": {"neighbours": self.neighbours},
+            "engine": {"checkpoint_every": self.checkpoint_every, "lane_growth": self.lane_growth},
+        }
+
+
+_SECTIONS = {"experiment", "learners", "simulation", "controller", "engine"}
+_REQUIRED = ("learners", "robots", "repetitions", "budget", "trial_seconds")
+_SIM_FIELDS = {f.name for f in dataclasses.fields(SimConfig)}
+
+
+def _positive_int(where: str, value: Any) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise ConfigError(f"{where} must be a positive integer, got {value!r}")
+    return value
+
+
+def _names(where: str, value: Any) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{where} must be a non-empty list of strings, got {value!r}")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"{where} lists a name twice: {value!r}")
+    return tuple(value)
+
+
+def _robots(where: str, value: Any) -> tuple[str, ...]:
+    names = tuple(robots.names()) if value == "suite" else _names(where, value)
+    for name in names:
+        try:
+            robots.resolve(name)
+        except (BodyError, LookupError, OSError) as e:
+            raise ConfigError(f"{where}: {e.args[0] if e.args else e}") from e
+    return names
+
+
+def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
+    """Check a parsed TOML document and build the configuration; ConfigError names the key."""
+    unknown = set(data) - _SECTIONS
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown section(s) {sorted(unknown)}; valid: {sorted(_SECTIONS)}"
+        )
+    exp = data.get("experiment")
+    if not isinstance(exp, dict):
+        raise ConfigError(f"{where}: missing [experiment] section")
+    missing = [k for k in _REQUIRED if k not in exp]
+    if missing:
+        raise ConfigError(f"{where}: [experiment] lacks {', '.join(missing)}")
+    extra = set(exp) - set(_REQUIRED) - {"seed"}
+    if extra:
+        raise ConfigError(f"{where}: unknown key(s) in [experiment]: {sorted(extra)}")
+    names = _names(f"{where}: experiment.learners", exp["learners"])
+    for name in names:
+        if name not in learners.NAMES:
+            raise ConfigError(
+                f"{where}: experiment.learners: unknown learner {name!r}; "
+                f"valid: {list(learners.NAMES)}"
+            )
+    seconds = exp["trial_seconds"]
+    if not isinstance(seconds, int | float) or isinstance(seconds, bool) or seconds <= 0:
+        raise ConfigError(f"{where}: experiment.trial_seconds must be a positive number")
+    seed = exp.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"{where}: experiment.seed must be a non-negative integer")
+    overrides = data.get("learners", {})
+    for name, values in overrides.items():
+        if name not in names or not isinstance(values, dict):
+            raise ConfigError(
+                f"{where}: [learners.{name}] is not a table of a learner in "
+                f"experiment.learners {list(names)}"
+            )
+    simulation = data.get("simulation", {})
+    bad = set(simulation) - _SIM_FIELDS
+    if bad:
+        raise ConfigError(
+            f"{where}: unknown key(s) in [simulation]: {sorted(bad)}; valid: {sorted(_SIM_FIELDS)}"
+        )
+    controller = data.get("controller", {})
+    if set(controller) - {"neighbours"} or controller.get("neighbours", "within2") not in cpg.RULES:
+        raise ConfigError(f"{where}: [controller] takes only neighbours = one of {cpg.RULES}")
+    engine = data.get("engine", {})
+    if set(engine) - {"checkpoint_every", "lane_growth"}:
+        raise ConfigError(f"{where}: [engine] takes only checkpoint_every and lane_growth")
+    growth = _positive_int(f"{where}: engine.lane_growth", engine.get("lane_growth", 2))
+    if growth < 2:
+        raise ConfigError(f"{where}: engine.lane_growth must be at least 2")
+    cfg = ExperimentConfig(
+        learners=names,
+        robots=_robots(f"{where}: experiment.robots", exp["robots"]),
+        repetitions=_positive_int(f"{where}: experiment.repetitions", exp["repetitions"]),
+        budget=_positive_int(f"{where}: experiment.budget", exp["budget"]),
+        trial_seconds=float(seconds),
+        seed=seed,
+        learner_overrides=overrides,
+        simulation=simulation,
+        neighbours=controller.get("neighbours", "within2"),
+        checkpoint_every=_positive_int(
+            f"{where}: engine.checkpoint_every", engine.get("checkpoint_every", 1)
+        ),
+    )
+    _check_buildable(cfg, where)
+    return cfg
+
+
+def _check_buildable(cfg: ExperimentConfig, where: str) -> None:
+    """Impossible settings fail now, not hours into a run: simulation, trial length, learners."""
+    from lsevo.trial import num_periods
+
+    try:
+        sim = cfg.sim
+        num_periods(cfg.trial_seconds, sim)
+    except (ValueError, TypeError) as e:
+        raise ConfigError(f"{where}: {e}") from e
+    for name in cfg.learners:
+        try:
+            learners.make(name, 2, cfg.budget, **cfg.learner_overrides.get(name, {}))
+        except (ValueError, TypeError) as e:
+            raise ConfigError(f"{where}: [learners.{name}] / budget: {e}") from e
+
+
+def load(path: str | Path) -> ExperimentConfig:
+    """Read and check an experiment TOML file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise ConfigError(f"cannot read {path}: {e.strerror or e}") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    return from_dict(data, str(path))

@@ -1,0 +1,248 @@
+"""Running an experiment into a results directory: store, checkpoint, resume, progress.
+
+    DIR/manifest.json              config, package versions, device, git commit
+    DIR/evaluations/tick-*.parquet one part per tick: every evaluation of that tick
+    DIR/checkpoint.json            the last completed tick and the parts it covers
+    DIR/state-<tick>.npz           the learner states after that tick
+
+Every file is written atomically (temporary file, then rename) and checkpoint.json is written
+last, so it is the commit point: on resume, parts newer than the checkpoint (from a tick that
+was in flight when the process died) are deleted and their tick is run again with the same
+keys, giving results identical to an uninterrupted run. Ctrl-C stops after the current tick.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import platform
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from lsevo import results
+from lsevo.config import ExperimentConfig
+from lsevo.engine import Engine
+
+CHECKPOINT = "checkpoint.json"
+
+
+class ExperimentError(ValueError):
+    """A results directory that cannot take this experiment (made by another config, damaged)."""
+
+
+@dataclass(frozen=True)
+class Summary:
+    ticks: int
+    finished_runs: int
+    total_runs: int
+    evaluations: int
+    interrupted: bool
+    wall_s: float
+    lane_utilisation: float
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+    except OSError:
+        return None
+    return out.stdout.strip() or None
+
+
+def _versions() -> dict[str, str]:
+    names = ("lsevo", "jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")
+    found = {}
+    for name in names:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return found
+
+
+def _manifest(cfg: ExperimentConfig) -> dict[str, Any]:
+    return {
+        "config": cfg.to_dict(),
+        "versions": _versions(),
+        "python": platform.python_version(),
+        "device": [str(d) for d in jax.devices()],
+        "git_commit": _git_commit(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def _open(cfg: ExperimentConfig, out: Path) -> None:
+    """Create DIR with its manifest, or check that an existing DIR holds this experiment."""
+    if (out / results.MANIFEST).exists():
+        try:
+            old = json.loads((out / results.MANIFEST).read_text())["config"]
+        except (OSError, ValueError, KeyError) as e:
+            raise ExperimentError(f"{out / results.MANIFEST} is unreadable: {e}") from e
+        new = json.loads(json.dumps(cfg.to_dict()))
+        if old != new:
+            diff = sorted(
+                f"{s}.{k}"
+                for s in set(old) | set(new)
+                for k in set(old.get(s, {})) | set(new.get(s, {}))
+                if old.get(s, {}).get(k) != new.get(s, {}).get(k)
+            )
+            raise ExperimentError(
+                f"{out} holds an experiment made with a different config "
+                f"(differs in {', '.join(diff)}); use another --out"
+            )
+        return
+    if out.exists() and any(out.iterdir()):
+        raise ExperimentError(f"{out} exists, is not empty and has no {results.MANIFEST}")
+    results.write_manifest(out, _manifest(cfg))
+
+
+def _save_state(out: Path, tick: int, states: list[Any], parts: list[str]) -> None:
+    leaves = jax.tree.leaves(states)
+    arrays = {
+        f"leaf{i}": np.asarray(jax.random.key_data(x) if _is_key(x) else x)
+        for i, x in enumerate(leaves)
+    }
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    name = f"state-{tick:06d}.npz"
+    results.atomic_write(out / name, lambda f: f.write(buffer.getvalue()))
+    text = json.dumps({"tick": tick, "state": name, "parts": parts}, indent=1)
+    results.atomic_write(out / CHECKPOINT, lambda f: f.write(text.encode()))
+    for old in out.glob("state-*.npz"):
+        if old.name != name:
+            old.unlink()
+
+
+def _is_key(x: Any) -> bool:
+    return hasattr(x, "dtype") and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+def _restore(out: Path, template: list[Any]) -> tuple[int, list[Any], list[str]]:
+    """(next tick, states, parts) from the checkpoint; (0, template, []) when there is none."""
+    path = out / CHECKPOINT
+    if not path.exists():
+        for part in results.parts(out):  # parts of a first tick that never got checkpointed
+            part.unlink()
+        return 0, template, []
+    try:
+        check = json.loads(path.read_text())
+        with np.load(out / check["state"]) as saved:
+            arrays = [saved[f"leaf{i}"] for i in range(len(saved.files))]
+    except (OSError, ValueError, KeyError) as e:
+        raise ExperimentError(f"{path}: damaged checkpoint ({e}); start a new --out") from e
+    leaves, treedef = jax.tree.flatten(template)
+    if len(arrays) != len(leaves):
+        raise ExperimentError(f"{path}: checkpoint does not fit this experiment's learners")
+    restored = [
+        jax.random.wrap_key_data(a, impl=jax.random.key_impl(t))
+        if _is_key(t)
+        else np.asarray(a, dtype=t.dtype)
+        for a, t in zip(arrays, leaves, strict=True)
+    ]
+    keep = set(check["parts"])
+    for part in results.parts(out):
+        if part.name not in keep:
+            part.unlink()
+    return check["tick"] + 1, jax.tree.unflatten(treedef, restored), list(check["parts"])
+
+
+class _Stop:
+    """Ctrl-C sets a flag; the loop stops after the tick in flight."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nstopping after this tick (Ctrl-C again to abort)", file=sys.stderr)
+
+
+def _progress(
+    engine: Engine, done_evals: int, finished: int, rate: float, sim_rate: float, util: float
+) -> str:
+    total = len(engine.runs) * engine.cfg.budget
+    eta = (total - done_evals) / rate if rate > 0 else float("inf")
+    bar = "#" * round(30 * done_evals / total)
+    return (
+        f"[{bar:<30}] runs {finished}/{len(engine.runs)}  evals {done_evals}/{total}  "
+        f"{rate:,.0f} evals/s  {sim_rate:,.0f} sim s/s  lanes {util:.0%}  "
+        f"ETA {eta / 60:,.1f} min"
+    )
+
+
+def run(cfg: ExperimentConfig, out: str | Path, show_progress: bool = True) -> Summary:
+    """Start or resume the experiment `cfg` in `out`."""
+    out = Path(out)
+    _open(cfg, out)
+    engine = Engine(cfg)
+    tick, states, parts = _restore(out, engine.init())
+    states = engine.place(states)
+    done = engine.evaluations(states)
+    stop = _Stop()
+    previous = signal.signal(signal.SIGINT, stop)
+    t0, evals, lanes_used, saved = time.perf_counter(), 0, 0, tick - 1
+    try:
+        while engine.finished(states) < len(engine.runs) and tick < engine.max_ticks:
+            states, rows, lanes = engine.tick(states, tick)
+            if len(rows):
+                name = f"tick-{tick:06d}.parquet"
+                results.write_evaluations(out, rows, name)
+                parts.append(name)
+            evals, lanes_used = evals + len(rows), lanes_used + sum(lanes)
+            if (tick + 1) % cfg.checkpoint_every == 0 or stop.requested:
+                _save_state(out, tick, states, parts)
+                saved = tick
+            if show_progress:
+                wall = time.perf_counter() - t0
+                rate = evals / wall if wall else 0.0
+                line = _progress(
+                    engine,
+                    done + evals,
+                    engine.finished(states),
+                    rate,
+                    rate * cfg.trial_seconds,
+                    evals / max(lanes_used, 1),
+                )
+                print(
+                    "\r" + line if sys.stderr.isatty() else line,
+                    end="",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                if not sys.stderr.isatty():
+                    print(file=sys.stderr)
+            tick += 1
+            if stop.requested:
+                break
+        if saved < tick - 1:
+            _save_state(out, tick - 1, states, parts)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if show_progress and sys.stderr.isatty():
+            print(file=sys.stderr)
+    return Summary(
+        ticks=tick,
+        finished_runs=engine.finished(states),
+        total_runs=len(engine.runs),
+        evaluations=done + evals,
+        interrupted=stop.requested,
+        wall_s=time.perf_counter() - t0,
+        lane_utilisation=evals / max(lanes_used, 1),
+    )

@@ -1,0 +1,275 @@
+"""The results store: a directory with ``manifest.json`` and Parquet parts in ``evaluations/``.
+
+``DIR/manifest.json`` is a JSON object holding at least ``config.experiment`` with learners,
+robots, repetitions, budget, trial_seconds and seed. ``DIR/evaluations/*.parquet`` hold one row
+per evaluation with the columns of `COLUMNS` (``pandas.read_parquet(DIR / "evaluations")``
+reads them all). Writers replace files atomically: they write a temporary file whose name
+starts with a dot (which Parquet dataset readers skip) in the same folder, then rename it.
+
+An experiment may be split over several directories (e.g. one per share of the robots): their
+configurations must agree except for the robot list, and no evaluation may appear twice.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import uuid
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import IO, Any
+
+import pandas as pd
+import pyarrow as pa
+from pandas.api import types
+
+MANIFEST = "manifest.json"
+EVALUATIONS = "evaluations"
+SUFFIX = ".parquet"
+ABSENT = "(absent)"
+KEY = ["learner", "robot", "repetition", "evaluation"]
+# column -> (dtype check, what it must be)
+COLUMNS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "learner": (types.is_string_dtype, "strings"),
+    "robot": (types.is_string_dtype, "strings"),
+    "repetition": (types.is_integer_dtype, "integers"),
+    "evaluation": (types.is_integer_dtype, "integers"),
+    "fitness": (types.is_float_dtype, "floats"),
+    "unstable": (types.is_bool_dtype, "booleans"),
+    "params": (types.is_object_dtype, "lists of floats"),
+}
+
+
+class ResultsError(ValueError):
+    """Results that cannot be read or do not fit together; the message names the file."""
+
+
+def _names(value: Any) -> bool:
+    """A non-empty list of distinct strings."""
+    return (
+        isinstance(value, list)
+        and bool(value)
+        and all(isinstance(item, str) for item in value)
+        and len(set(value)) == len(value)
+    )
+
+
+def _integer(value: Any) -> bool:
+    """An int, not a bool."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _count(value: Any) -> bool:
+    """A positive integer."""
+    return _integer(value) and value > 0
+
+
+def _seconds(value: Any) -> bool:
+    """A positive number."""
+    return (_integer(value) or isinstance(value, float)) and value > 0
+
+
+EXPERIMENT: dict[str, tuple[Callable[[Any], bool], str]] = {  # key -> (check, meaning)
+    "learners": (_names, "a non-empty list of distinct names"),
+    "robots": (_names, "a non-empty list of distinct names"),
+    "repetitions": (_count, "a positive integer"),
+    "budget": (_count, "a positive integer"),
+    "trial_seconds": (_seconds, "a positive number"),
+    "seed": (_integer, "an integer"),
+}
+
+
+def experiment(manifest: dict) -> dict:
+    """``manifest["config"]["experiment"]``, checked; ResultsError saying what is wrong."""
+    config = manifest.get("config") if isinstance(manifest, dict) else None
+    section = config.get("experiment") if isinstance(config, dict) else None
+    if not isinstance(section, dict):
+        raise ResultsError("manifest has no config.experiment object")
+    for key, (check, meaning) in EXPERIMENT.items():
+        if key not in section:
+            raise ResultsError(f"manifest lacks config.experiment.{key}")
+        if not check(section[key]):
+            raise ResultsError(
+                f"manifest's config.experiment.{key} must be {meaning}, got {section[key]!r}"
+            )
+    return section
+
+
+def check_columns(frame: pd.DataFrame) -> None:
+    """ResultsError unless `frame` has every column of `COLUMNS` with a fitting dtype."""
+    missing = [name for name in COLUMNS if name not in frame.columns]
+    if missing:
+        raise ResultsError(f"lacks column(s) {missing}; the store needs {list(COLUMNS)}")
+    wrong = [
+        f"{name} must hold {meaning} (dtype {frame[name].dtype})"
+        for name, (check, meaning) in COLUMNS.items()
+        if len(frame) and not check(frame[name].dtype)
+    ]
+    if wrong:
+        raise ResultsError("; ".join(wrong))
+
+
+def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
+    """Write `path` through a hidden temporary file in its folder, synced, then renamed.
+
+    The file gets the permissions the umask allows, as any new file would.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
+    try:
+        with open(temporary, "xb") as file:
+            write(file)
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_manifest(directory: str | Path, manifest: dict) -> Path:
+    """Write ``DIR/manifest.json`` atomically, after checking its config.experiment."""
+    experiment(manifest)
+    text = json.dumps(manifest, indent=1, allow_nan=False) + "\n"
+    return atomic_write(Path(directory) / MANIFEST, lambda file: file.write(text.encode()))
+
+
+def write_evaluations(directory: str | Path, frame: pd.DataFrame, name: str) -> Path:
+    """Write `frame` as the part ``DIR/evaluations/<name>.parquet`` atomically (replacing it)."""
+    if not name or Path(name).name != name or name.startswith((".", "_")):
+        raise ResultsError(f"part name {name!r} must be a plain file name not starting with . or _")
+    check_columns(frame)
+    path = Path(directory) / EVALUATIONS / (name if name.endswith(SUFFIX) else name + SUFFIX)
+    return atomic_write(path, lambda file: frame.to_parquet(file, index=False))
+
+
+def read_manifest(directory: Path) -> dict:
+    """``DIR/manifest.json``, checked; ResultsError naming the file."""
+    path = directory / MANIFEST
+    try:
+        manifest = json.loads(path.read_text())
+        experiment(manifest)
+    except FileNotFoundError as e:
+        raise ResultsError(f"{path}: no manifest; is {directory} a results directory?") from e
+    except (OSError, ValueError) as e:  # JSONDecodeError and ResultsError are ValueErrors
+        raise ResultsError(f"{path}: {e}") from e
+    return manifest
+
+
+def parts(directory: Path) -> list[Path]:
+    """The Parquet parts of ``DIR/evaluations``, sorted (hidden temporary files left out)."""
+    folder = directory / EVALUATIONS
+    if not folder.is_dir():
+        return []
+    return sorted(
+        path
+        for path in folder.iterdir()
+        if path.suffix == SUFFIX and not path.name.startswith((".", "_"))
+    )
+
+
+def _read_part(path: Path, section: dict) -> pd.DataFrame:
+    """One part, its columns and its rows' learners, robots and repetitions checked."""
+    try:
+        frame = pd.read_parquet(path)
+    except (OSError, ValueError, pa.ArrowException) as e:
+        raise ResultsError(f"{path}: not a readable Parquet file ({e})") from e
+    try:
+        check_columns(frame)
+    except ResultsError as e:
+        raise ResultsError(f"{path}: {e}") from e
+    for column, known in (("learner", section["learners"]), ("robot", section["robots"])):
+        strange = sorted(set(frame[column]) - set(known))
+        if strange:
+            raise ResultsError(f"{path}: {column}(s) {strange} not in the manifest's {known}")
+    outside = frame[(frame["repetition"] < 0) | (frame["repetition"] >= section["repetitions"])]
+    if len(outside):
+        raise ResultsError(
+            f"{path}: repetition {int(outside['repetition'].iloc[0])} outside "
+            f"0..{section['repetitions'] - 1}"
+        )
+    return frame
+
+
+def _flatten(value: Any, prefix: str) -> dict[str, Any]:
+    """Nested dicts as {dotted.key: leaf}."""
+    if not isinstance(value, dict):
+        return {prefix: value}
+    flat: dict[str, Any] = {}
+    for key, item in value.items():
+        flat.update(_flatten(item, f"{prefix}.{key}"))
+    return flat
+
+
+def _differences(first: Path, manifest: dict, other: Path, other_manifest: dict) -> list[str]:
+    """The config entries (robot list apart) in which two manifests differ, in words."""
+    left = _flatten(manifest["config"], "config")
+    right = _flatten(other_manifest["config"], "config")
+    keys = [key for key in {**left, **right} if key != "config.experiment.robots"]
+    return [
+        f"{key} is {left.get(key, ABSENT)!r} in {first} but {right.get(key, ABSENT)!r} in {other}"
+        for key in keys
+        if left.get(key, ABSENT) != right.get(key, ABSENT)
+    ]
+
+
+def _merge(manifests: dict[Path, dict]) -> dict:
+    """The first manifest, its robot list the union of all (in order of appearance)."""
+    (first, manifest), *others = manifests.items()
+    for other, other_manifest in others:
+        differences = _differences(first, manifest, other, other_manifest)
+        if differences:
+            raise ResultsError("not the same experiment: " + "; ".join(differences))
+    merged = copy.deepcopy(manifest)
+    robots = [robot for m in manifests.values() for robot in experiment(m)["robots"]]
+    merged["config"]["experiment"]["robots"] = list(dict.fromkeys(robots))
+    return merged
+
+
+def _check_duplicates(frame: pd.DataFrame) -> None:
+    """ResultsError naming the first evaluation recorded twice and the files holding it."""
+    repeated = frame.duplicated(KEY, keep=False)
+    if not repeated.any():
+        return
+    rows = frame[repeated]
+    first = rows[KEY].iloc[0]
+    files = rows.loc[(rows[KEY] == first).all(axis=1), "file"].unique()
+    raise ResultsError(
+        f"{int(repeated.sum())} rows repeat an evaluation; (learner, robot, repetition, "
+        f"evaluation) = {tuple(first.tolist())} is in {', '.join(map(str, files))}"
+    )
+
+
+def load(directories: str | Path | Iterable[str | Path]) -> tuple[pd.DataFrame, dict]:
+    """The evaluations of one experiment from one or several results directories, and its manifest.
+
+    Rows are sorted by (learner, robot, repetition, evaluation); the manifest is the first
+    directory's, with the union of the robot lists. ResultsError (a ValueError, naming the
+    file) for a missing or bad manifest, no evaluations, an unreadable Parquet part, mismatched
+    experiments or an evaluation recorded twice.
+    """
+    if isinstance(directories, str | Path):
+        directories = [directories]
+    paths = [Path(directory) for directory in directories]
+    if not paths:
+        raise ResultsError("no results directory given")
+    if len({path.resolve() for path in paths}) < len(paths):
+        raise ResultsError(f"a results directory is given twice: {[str(p) for p in paths]}")
+    manifests = {path: read_manifest(path) for path in paths}
+    merged = _merge(manifests)
+    frames = []
+    for path, manifest in manifests.items():
+        files = parts(path)
+        if not files:
+            raise ResultsError(f"{path / EVALUATIONS}: no evaluations (no {SUFFIX} files)")
+        section = experiment(manifest)
+        frames += [_read_part(file, section).assign(file=str(file)) for file in files]
+    frames = [frame for frame in frames if len(frame)]
+    if not frames:
+        raise ResultsError(f"no evaluations: every part in {[str(p) for p in paths]} is empty")
+    frame = pd.concat(frames, ignore_index=True)
+    _check_duplicates(frame)
+    frame = frame.drop(columns="file").sort_values(KEY, ignore_index=True)
+    return frame, merged

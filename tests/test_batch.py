@@ -1,0 +1,163 @@
+"""Tests of lsevo.batch: padded batches are exact, hinge maps are right, bad input is refused.
+
+Exactness is proven mainly in MuJoCo C (float64, fast): every bundled robot, padded in one
+union of all 22 (the most padding there is), follows its own model's trajectory. One short
+MJX check runs three small bodies vmapped in one stacked batch against the unpadded model.
+"""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+from mujoco import rollout as mj_rollout
+
+from lsevo import batch, robots
+from lsevo.body import BodyError, Module, parse
+from lsevo.model import SimConfig, mj_model
+
+NAMES = robots.names(include_extra=True)
+EXTRA = ["core{front: B}", "core{left: H(90)[H], right: B}"]  # no hinge; a short chain
+STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def _bodies() -> list[Module]:
+    return [robots.load(name) for name in NAMES] + [parse(text) for text in EXTRA]
+
+
+def _controls(num_hinges: int, steps: int, cfg: SimConfig, seed: int) -> np.ndarray:
+    """Servo set-points like a CPG gait's: slow sines over the joint range, held for each
+    control period and slewed at the servo's speed limit, (steps, num_hinges)."""
+    rng = np.random.default_rng(seed)
+    freq, phase = rng.uniform(0.1, 0.5, num_hinges), rng.uniform(0, 2 * np.pi, num_hinges)
+    held = np.arange(steps)[:, None] // cfg.substeps * cfg.control_period
+    target = cfg.joint_range * np.sin(2 * np.pi * freq * held + phase)
+    setpoint, out, max_delta = np.zeros(num_hinges), [], cfg.speed_limit * cfg.timestep
+    for row in target:
+        setpoint = setpoint + np.clip(row - setpoint, -max_delta, max_delta)
+        out.append(setpoint)
+    return np.array(out).reshape(steps, num_hinges)
+
+
+def _qpos_c(model: mujoco.MjModel, controls: np.ndarray) -> np.ndarray:
+    """qpos after every step of MuJoCo C from the reset state, (steps, nq)."""
+    data = mujoco.MjData(model)
+    state0 = np.zeros(mujoco.mj_stateSize(model, STATE))
+    mujoco.mj_getState(model, data, state0, STATE)
+    state, _ = mj_rollout.rollout(model, data, state0, controls[None])
+    return state[0, :, 1 : 1 + model.nq]
+
+
+@pytest.fixture(scope="module")
+def union() -> batch.PaddedBatch:
+    return batch.compile(_bodies())
+
+
+def test_every_robot_follows_its_own_model_in_c(union):
+    cfg, steps = union.cfg, round(5.0 / union.cfg.timestep)
+    assert cfg == SimConfig() and union.waste > 1  # much padding
+    for r, body in enumerate(union.bodies):
+        n, index = union.num_hinges[r], union.hinge_index[r, : union.num_hinges[r]]
+        u = _controls(n, steps, cfg, seed=r)
+        padded_u = np.zeros((steps, union.num_actuators))
+        padded_u[:, index] = u
+        own = _qpos_c(mj_model(body, cfg), u)
+        padded = _qpos_c(union.mj_models[r], padded_u)
+        # The spec is 1e-4; in float64 the padding is exact up to rounding, so ask for more.
+        assert np.abs(padded[:, :3] - own[:, :3]).max() < 1e-8, r  # core position
+        assert np.abs(padded[:, 3:7] - own[:, 3:7]).max() < 1e-8, r  # core orientation
+        assert np.abs(padded[:, 7 + index] - own[:, 7:]).max(initial=0) < 1e-8, r  # joints
+        unused = np.setdiff1d(np.arange(union.num_actuators), index)
+        assert (padded[:, 7 + unused] == 0).all(), r  # padding joints never move
+        assert np.linalg.norm(own[-1, :2] - own[0, :2]) > 0.01 or n == 0, r  # it did move
+
+
+def test_hinge_maps_and_masses(union):
+    nu = union.num_actuators
+    assert union.hinge_index.shape == (len(union.bodies), union.num_hinges.max())
+    for r, body in enumerate(union.bodies):
+        n = union.num_hinges[r]
+        own = mj_model(body, union.cfg)
+        assert n == own.nu and union.hinge_mask[r].sum() == n
+        real, pad = union.hinge_index[r, :n], union.hinge_index[r, n:]
+        assert len(set(real)) == n and (real >= 0).all() and (real < nu).all()
+        assert (pad == nu).all()
+        padded = union.mj_models[r]
+        assert padded.body_subtreemass[1] == pytest.approx(own.body_subtreemass[1], rel=1e-12)
+        np.testing.assert_array_equal(padded.jnt_range[1 + real], own.jnt_range[1:])
+        unused = np.setdiff1d(np.arange(nu), real)
+        assert (padded.jnt_axis[1 + unused] == 0).all()
+        assert (padded.actuator_gainprm[unused] == 0).all()
+    np.testing.assert_array_equal(
+        batch.scatter(jnp.array([2, 0, nu]), jnp.array([1.0, 2.0, 3.0]), nu)[:3], [2.0, 0, 1.0]
+    )
+
+
+def test_costs_and_groups():
+    bodies = [robots.load(name) for name in robots.names()]
+    union, own = batch.costs(bodies)
+    assert all(union.dofs >= c.dofs and union.contacts >= c.contacts for c in own)
+    groups = batch.group(bodies, max_waste=0.5)
+    assert sorted(i for g in groups for i in g) == list(range(len(bodies)))
+    assert 1 < len(groups) < len(bodies)
+    for members in groups:
+        cost, parts = batch.costs([bodies[i] for i in members])
+        assert batch.waste(parts, cost) <= 0.5
+    assert batch.group(bodies, max_waste=float("inf")) == [list(range(len(bodies)))]
+    spider, gecko = robots.load("spider"), robots.load("gecko")
+    assert batch.group([spider, gecko, spider], max_waste=0.0) == [[0, 2], [1]]
+    alone = batch.compile([gecko])
+    assert alone.waste == 0 and alone.cost == batch.single(gecko).cost
+    assert alone.num_actuators == alone.num_hinges[0] == 6
+
+
+def test_bad_input_is_refused():
+    spider = robots.load("spider")
+    with pytest.raises(ValueError, match="non-empty"):
+        batch.compile([])
+    with pytest.raises(ValueError, match="non-empty"):
+        batch.compile(spider)
+    with pytest.raises(TypeError, match=r"bodies\[1\] is not a Module"):
+        batch.compile([spider, "spider"])
+    with pytest.raises(BodyError):
+        batch.compile([Module("core", children=(("up", Module("hinge")),))])
+    with pytest.raises(ValueError, match="max_waste"):
+        batch.group([spider], max_waste=-1)
+    with pytest.raises(ValueError, match="non-empty"):
+        batch.group([])
+
+
+@pytest.mark.slow
+def test_mjx_batch_matches_the_unpadded_model():
+    """Three small bodies in one stacked MJX batch, 1 s, against the unpadded MJX model.
+
+    Euler keeps the two MJX compilations short; the padding does not depend on it.
+    """
+    cfg = SimConfig(integrator="Euler")
+    bodies = [parse(text) for text in ["core{front: H[B]}", *EXTRA[1:],
+                                       "core{back: H[B{front: H}], front: H}"]]  # fmt: skip
+    padded = batch.compile(bodies, cfg)
+    r = 2  # not the first robot: its mjx.Model is assembled by lsevo.batch, not put_model
+    put = jax.tree.leaves(mjx.put_model(padded.mj_models[r]))
+    stacked = jax.tree.leaves(padded.mjx_model)
+    assert len(put) == len(stacked)
+    assert all(np.array_equal(a, b[r]) for a, b in zip(put, stacked, strict=True))
+    steps, every = round(1.0 / cfg.timestep), 20
+    u = np.zeros((len(bodies), 1, steps, padded.max_hinges), np.float32)
+    for k, n in enumerate(padded.num_hinges):
+        u[k, 0, :, :n] = _controls(n, steps, cfg, seed=k)
+    simulate = batch.make_simulate(every)
+    qpos = np.asarray(simulate(padded.mjx_model, padded.initial_data(), padded.hinge_index, u))
+    own = batch.single(bodies[r], cfg)
+    own_u = u[r : r + 1, :, :, : own.max_hinges]
+    own_qpos = np.asarray(simulate(own.mjx_model, own.initial_data(), own.hinge_index, own_u))
+    index = padded.hinge_index[r]
+    assert qpos.shape == (3, 1, steps // every, padded.mj_models[0].nq)
+    assert np.isfinite(qpos).all()
+    np.testing.assert_allclose(qpos[r, 0, :, :3], own_qpos[0, 0, :, :3], atol=1e-4)
+    np.testing.assert_allclose(qpos[r, 0][:, 7 + index], own_qpos[0, 0][:, 7:], atol=1e-4)
+    assert np.abs(own_qpos[0, 0, -1, :3] - own_qpos[0, 0, 0, :3]).max() > 0.01
+    for k in range(len(bodies)):
+        unused = np.setdiff1d(np.arange(padded.num_actuators), padded.hinge_index[k])
+        assert (qpos[k, 0][:, 7 + unused] == 0).all()

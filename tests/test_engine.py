@@ -1,0 +1,182 @@
+"""The experiment engine: run keys, config checks, resume after SIGKILL, sharding."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+import pandas as pd
+import pytest
+
+from lsevo import config, experiment
+from lsevo.engine import RunId, lane_count, run_key
+
+TINY = """
+[experiment]
+learners = ["revde"]
+robots = ["spider", "gecko"]
+repetitions = 1
+budget = 120
+trial_seconds = 0.25
+seed = 3
+"""
+
+
+def _lsevo(*args, env=None, **kw):
+    return subprocess.Popen(
+        [sys.executable, "-m", "lsevo.cli", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
+
+
+def _evaluations(out: Path) -> pd.DataFrame:
+    frame = pd.read_parquet(out / "evaluations")
+    frame["params"] = frame["params"].map(tuple)
+    return frame.sort_values(["learner", "robot", "repetition", "evaluation"]).reset_index(
+        drop=True
+    )
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cfg") / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tiny, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "whole"
+    proc = _lsevo("run", str(tiny), "--out", str(out))
+    assert proc.wait(timeout=900) == 0, proc.stderr.read()
+    return out
+
+
+def test_run_keys_depend_on_the_run_identity_only():
+    a = run_key(0, RunId("bo", "spider", 3))
+    assert (
+        jax.random.key_data(a) == jax.random.key_data(run_key(0, RunId("bo", "spider", 3)))
+    ).all()
+    others = [RunId("bo", "spider", 4), RunId("bo", "gecko", 3), RunId("revde", "spider", 3)]
+    for other in others:
+        assert not (jax.random.key_data(a) == jax.random.key_data(run_key(0, other))).all()
+
+
+def test_lane_counts_are_powers_of_two():
+    assert [lane_count(n) for n in (0, 1, 8, 9, 600, 1024)] == [0, 8, 8, 16, 1024, 1024]
+    assert [lane_count(n, 8) for n in (0, 1, 9, 65, 600)] == [0, 8, 64, 512, 4096]
+
+
+def test_uninterrupted_run_stores_every_evaluation_once(uninterrupted):
+    frame = _evaluations(uninterrupted)
+    assert len(frame) == 2 * 120
+    assert (
+        frame.groupby("robot").evaluation.apply(sorted).map(list) == [list(range(120))] * 2
+    ).all()
+    assert frame.fitness.notna().all() and not frame.unstable.any()
+    assert all(len(p) in (13, 18) for p in frame.params)  # gecko 13, spider 18 parameters
+
+
+def test_resume_after_sigkill_gives_identical_results(tiny, uninterrupted, tmp_path):
+    out = tmp_path / "killed"
+    proc = _lsevo("run", str(tiny), "--out", str(out))
+    deadline = time.time() + 900
+    while not (out / experiment.CHECKPOINT).exists():
+        assert proc.poll() is None and time.time() < deadline
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = len(pd.read_parquet(out / "evaluations"))
+    assert 0 < partial < 240
+    resumed = _lsevo("run", str(tiny), "--out", str(out))
+    assert resumed.wait(timeout=900) == 0, resumed.stderr.read()
+    pd.testing.assert_frame_equal(_evaluations(out), _evaluations(uninterrupted))
+
+
+def test_rerun_of_a_finished_experiment_adds_nothing(tiny, uninterrupted):
+    before = _evaluations(uninterrupted)
+    proc = _lsevo("run", str(tiny), "--out", str(uninterrupted))
+    assert proc.wait(timeout=900) == 0
+    pd.testing.assert_frame_equal(_evaluations(uninterrupted), before)
+
+
+def test_sharded_over_four_devices_equals_one_device(tiny, uninterrupted, tmp_path):
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    out = tmp_path / "sharded"
+    proc = _lsevo("run", str(tiny), "--out", str(out), env=env)
+    assert proc.wait(timeout=900) == 0, proc.stderr.read()
+    manifest = (out / "manifest.json").read_text()
+    assert manifest.count('"cpu:') == 4
+    pd.testing.assert_frame_equal(_evaluations(out), _evaluations(uninterrupted))
+
+
+def test_a_directory_made_with_another_config_is_refused(tiny, uninterrupted, tmp_path):
+    other = tmp_path / "other.toml"
+    other.write_text(TINY.replace("seed = 3", "seed = 4"))
+    proc = _lsevo("run", str(other), "--out", str(uninterrupted))
+    assert proc.wait(timeout=300) == 2
+    err = proc.stderr.read()
+    assert "different config" in err and "experiment.seed" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"experiment": {"learners": ["sgd"]}}, "unknown learner 'sgd'"),
+        ({"experiment": {"robots": ["spidr"]}}, "spidr"),
+        ({"experiment": {"repetitions": 0}}, "repetitions must be a positive integer"),
+        ({"experiment": {"budget": 20, "learners": ["bo"]}}, "initial design"),
+        ({"experiment": {"trial_seconds": 0.3}}, "multiple of the control period"),
+        ({"experiment": {"colour": "red"}}, "unknown key(s) in [experiment]"),
+        ({"simulation": {"timestep": 0.003}}, "whole number"),
+        ({"simulation": {"gravity": 1}}, "unknown key(s) in [simulation]"),
+        ({"learners": {"bo": {"alpha": 1}}}, "[learners.bo]"),
+        ({"controller": {"neighbours": "within3"}}, "[controller]"),
+        ({"engine": {"lane_growth": 1}}, "lane_growth must be at least 2"),
+        ({"results": {}}, "unknown section"),
+    ],
+)
+def test_config_errors_name_the_key(change, message):
+    base = {
+        "experiment": {
+            "learners": ["revde"],
+            "robots": ["spider"],
+            "repetitions": 1,
+            "budget": 60,
+            "trial_seconds": 1.0,
+        }
+    }
+    for section, values in change.items():
+        base.setdefault(section, {}).update(values)
+    with pytest.raises(config.ConfigError) as e:
+        config.from_dict(base, "x.toml")
+    assert message in str(e.value) and "x.toml" in str(e.value)
+
+
+def test_shipped_configs_are_valid():
+    root = Path(__file__).parent.parent / "experiments"
+    paper = config.load(root / "paper.toml")
+    assert (len(paper.robots), paper.repetitions, paper.budget, paper.trial_seconds) == (
+        20,
+        30,
+        300,
+        60.0,
+    )
+    assert config.load(root / "quick.toml").learners == ("bo", "nipes", "revde")
+
+
+def test_unreadable_config_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[experiment\nlearners = 3")
+    with pytest.raises(config.ConfigError, match="not valid TOML"):
+        config.load(bad)
+    with pytest.raises(config.ConfigError, match="cannot read"):
+        config.load(tmp_path / "missing.toml")

@@ -1,0 +1,127 @@
+"""Tests of lsevo.stats: the choice of test, and p-values against scipy called directly."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats as scipy_stats
+
+from lsevo import stats
+
+# 20 evenly spaced quantiles: samples shaped exactly like their distribution.
+QUANTILES = (np.arange(20) + 0.5) / 20
+NORMAL = scipy_stats.norm.ppf(QUANTILES)
+SKEWED = scipy_stats.lognorm.ppf(QUANTILES, s=1.5)  # long right tail: not normal
+
+
+def test_normal_equal_variances_use_anova():
+    groups = {"bo": NORMAL, "nipes": NORMAL + 0.3, "revde": NORMAL + 2.0}
+    result = stats.compare_means(groups, "MBF")
+    assert all(test.p_value > 0.05 for test in result.normality.values())
+    assert result.equal_variance.p_value > 0.05
+    assert result.test.name == "f_oneway" and result.test.df == (2, 57)
+    assert "one-way ANOVA" in result.reason
+    assert result.test.p_value == pytest.approx(scipy_stats.f_oneway(*groups.values()).pvalue)
+    assert result.significant
+    # Post hoc: Student t-tests, Bonferroni over the 3 pairs.
+    pairs = {(pair.first, pair.second): pair for pair in result.posthoc}
+    assert list(pairs) == [("bo", "nipes"), ("bo", "revde"), ("nipes", "revde")]
+    for (first, second), pair in pairs.items():
+        p = scipy_stats.ttest_ind(groups[first], groups[second]).pvalue
+        assert pair.test.name == "ttest_ind"
+        assert pair.test.p_value == pytest.approx(p)
+        assert pair.p_adjusted == pytest.approx(min(1.0, 3 * p))
+    assert not pairs[("bo", "nipes")].significant and pairs[("bo", "revde")].significant
+
+
+def test_non_normal_data_switch_to_kruskal_wallis():
+    groups = {"bo": SKEWED, "nipes": SKEWED + 2, "revde": SKEWED + 0.1}
+    result = stats.compare_means(groups, "AES")
+    assert result.normality["bo"].p_value <= 0.05
+    assert result.normality["bo"].p_value == pytest.approx(scipy_stats.shapiro(SKEWED).pvalue)
+    assert result.test.name == "kruskal"
+    assert "Shapiro-Wilk rejects normality" in result.reason and "Kruskal-Wallis" in result.reason
+    assert result.test.p_value == pytest.approx(scipy_stats.kruskal(*groups.values()).pvalue)
+    assert result.significant and len(result.posthoc) == 3
+    for pair in result.posthoc:
+        p = scipy_stats.mannwhitneyu(
+            groups[pair.first], groups[pair.second], alternative="two-sided"
+        ).pvalue
+        assert pair.test.name == "mannwhitneyu"
+        assert pair.test.p_value == pytest.approx(p)
+        assert pair.p_adjusted == pytest.approx(min(1.0, 3 * p))
+
+
+def test_unequal_variances_switch_to_kruskal_wallis():
+    groups = {"bo": NORMAL, "nipes": 10 * NORMAL}
+    result = stats.compare_means(groups)
+    levene = scipy_stats.levene(NORMAL, 10 * NORMAL, center="median")
+    assert result.equal_variance.p_value == pytest.approx(levene.pvalue)
+    assert levene.pvalue < 0.05
+    assert "brown-forsythe rejects equal variances" in result.reason
+    assert result.test.name == "kruskal"
+
+
+def test_no_posthoc_without_a_significant_difference():
+    result = stats.compare_means({"bo": NORMAL, "nipes": NORMAL[::-1] + 0.01})
+    assert not result.significant and result.posthoc == ()
+
+
+def test_too_few_values_to_check_normality():
+    result = stats.compare_means({"bo": [1.0, 2.0], "nipes": [3.0, 4.0, 5.0, np.nan]})
+    assert result.sizes == {"bo": 2, "nipes": 3}  # the NaN is dropped
+    assert list(result.normality) == ["nipes"]
+    assert "too few values" in result.reason and result.test.name == "kruskal"
+
+
+def test_too_small_groups_are_a_value_error():
+    with pytest.raises(ValueError, match=r"'nipes': 1"):
+        stats.compare_means({"bo": [1.0, 2.0], "nipes": [3.0, np.nan]}, "MBF")
+    with pytest.raises(ValueError, match="at least 2 groups"):
+        stats.compare_variances({"bo": [1.0, 2.0, 3.0]})
+
+
+def test_compare_variances():
+    groups = {"bo": NORMAL, "nipes": 4 * NORMAL, "revde": 1.2 * NORMAL}
+    result = stats.compare_variances(groups, "ROB-AES")
+    assert result.test.name == "brown-forsythe" and result.test.df == (2, 57)
+    expected = scipy_stats.levene(*groups.values(), center="median")
+    assert result.test.statistic == pytest.approx(expected.statistic)
+    assert result.test.p_value == pytest.approx(expected.pvalue)
+    assert result.normality == {} and result.equal_variance is None
+    assert result.significant
+    pairs = {(pair.first, pair.second): pair for pair in result.posthoc}
+    p = scipy_stats.levene(NORMAL, 4 * NORMAL, center="median").pvalue
+    assert pairs[("bo", "nipes")].p_adjusted == pytest.approx(min(1.0, 3 * p))
+    assert pairs[("bo", "nipes")].significant and not pairs[("bo", "revde")].significant
+    mean_centred = stats.compare_variances(groups, center="mean")
+    assert mean_centred.test.name == "levene"
+    assert mean_centred.test.p_value == pytest.approx(
+        scipy_stats.levene(*groups.values(), center="mean").pvalue
+    )
+
+
+def test_compare_learners_runs_the_six_tests():
+    robots = [f"r{i}" for i in range(20)]
+    columns = {
+        "mbf": {"bo": NORMAL + 4, "nipes": 2 * NORMAL + 4},
+        "aes": {"bo": 150 + 10 * NORMAL, "nipes": 170 + 20 * SKEWED},
+        "mbf_std": {"bo": 0.6 + 0.1 * NORMAL, "nipes": 1.2 + 0.1 * NORMAL},
+        "aes_std": {"bo": 80 + NORMAL, "nipes": 75 + NORMAL},
+    }
+    frames = [
+        pd.DataFrame(
+            {column: values[learner] for column, values in columns.items()},
+            index=pd.MultiIndex.from_product([[learner], robots], names=["learner", "robot"]),
+        )
+        for learner in ("bo", "nipes")
+    ]
+    results = stats.compare_learners(pd.concat(frames))
+    assert list(results) == ["MBF", "AES", "ROB-MBF", "ROB-AES", "CON-MBF", "CON-AES"]
+    assert results["MBF"].test.name == "kruskal"  # unequal variances (std 1 vs 2)
+    assert results["AES"].test.name == "kruskal"  # skewed
+    assert results["ROB-MBF"].test.name == "brown-forsythe"
+    assert results["CON-MBF"].test.name == "f_oneway" and results["CON-MBF"].significant
+    assert results["MBF"].test.p_value == pytest.approx(
+        scipy_stats.kruskal(NORMAL + 4, 2 * NORMAL + 4).pvalue
+    )
+    assert all(result.sizes == {"bo": 20, "nipes": 20} for result in results.values())
