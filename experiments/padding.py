@@ -14,9 +14,10 @@ Proof, per robot: the largest difference over trials of core position and of joi
 after `--check-seconds`, the first time either exceeds 1e-4, and the largest relative
 difference of fitness (gait speed over the whole trial), against the own model. Gait
 dynamics are chaotic (and the 4-iteration solver is discontinuous in the state), so
-rounding differences grow; the noise floor is the own model against itself with its joints
-nudged by `--nudge` rad at the start. Cost: compile and run wall time of the padded batches
-against every robot alone for the same trials, and the modelled work (lsevo.batch.Cost).
+rounding differences grow. The noise floor is the own model against itself with every
+set-point nudged by `--nudge` rad: each model runs every controller both ways (2 x trials
+runs per robot). Cost: compile and run wall time of the padded batches against every robot
+alone for the same runs, and the modelled work (lsevo.batch.Cost).
 """
 
 from __future__ import annotations
@@ -41,8 +42,12 @@ FITNESS_TOLERANCE = 0.01  # relative: the bound on fitness
 
 def _compiled(padded: batch.PaddedBatch, controls: np.ndarray, every: int):
     """batch.make_simulate compiled for this batch: (executable, its arguments, seconds)."""
-    args = (padded.mjx_model, padded.initial_data(), jnp.asarray(padded.hinge_index),
-            jnp.asarray(controls, padded.mjx_model.body_mass.dtype))  # fmt: skip
+    args = (
+        padded.mjx_model,
+        padded.data0,
+        jnp.asarray(padded.hinge_index),
+        jnp.asarray(controls, padded.mjx_model.body_mass.dtype),
+    )
     t0 = time.perf_counter()
     executable = batch.make_simulate(every).lower(*args).compile()
     return executable, args, time.perf_counter() - t0
@@ -55,15 +60,19 @@ def _run(executable, args) -> tuple[np.ndarray, float]:
     return qpos, time.perf_counter() - t0
 
 
-def _controls(names: list[str], cfg: SimConfig, periods: int, trials: int, seed: int) -> list:
-    """Per robot: set-points (trials, steps, hinges) of `trials` random CPG controllers."""
+def _controls(
+    names: list[str], cfg: SimConfig, periods: int, trials: int, seed: int, nudge: float
+) -> list:
+    """Per robot: set-points (2 trials, steps, hinges) of `trials` random CPG controllers,
+    then the same set-points nudged by `nudge` rad (the noise floor's runs)."""
     dtype = jnp.float64 if jax.config.x64_enabled else jnp.float32
     out = []
     for r, name in enumerate(names):
         net = cpg.network(robots.load(name))
         params = jax.random.uniform(jax.random.key(seed + r), (trials, net.num_params), dtype)
         run = jax.jit(jax.vmap(lambda p, net=net: setpoints(net, cfg, periods, p)))
-        out.append(np.asarray(run(params)))
+        u = np.asarray(run(params))
+        out.append(np.concatenate([u, u + nudge]))
     return out
 
 
@@ -89,8 +98,9 @@ def _speeds(tracks: np.ndarray, seconds: float) -> np.ndarray:
     return np.where(np.isfinite(tracks).all(axis=(1, 2)), speed, np.nan)
 
 
-def _compare(own: np.ndarray, other: np.ndarray, check: int, cfg: SimConfig,
-             seconds: float) -> dict:  # fmt: skip
+def _compare(
+    own: np.ndarray, other: np.ndarray, check: int, cfg: SimConfig, seconds: float
+) -> dict:
     """Differences of one robot's tracks (trials, periods, 3 + n) from its own model's."""
     diff = np.abs(other - own)
     worst = diff.max(axis=(0, 2))
@@ -110,21 +120,26 @@ def _compare(own: np.ndarray, other: np.ndarray, check: int, cfg: SimConfig,
     }
 
 
-def run_own(names: list[str], controls: list, cfg: SimConfig, nudge: float):
-    """Each robot alone, then nudged: tracks (trials, periods, 3 + n) of both, timing rows."""
-    tracks, nudged, rows = [], [], []
+def run_own(names: list[str], controls: list, cfg: SimConfig):
+    """Each robot alone: its tracks (runs, periods, 3 + n) and a timing row per robot."""
+    tracks, rows = [], []
     for name, u in zip(names, controls, strict=True):
         own = batch.single(robots.load(name), cfg)
         executable, args, compile_s = _compiled(own, u[None], cfg.substeps)
         qpos, run_s = _run(executable, args)
-        data0 = args[1].replace(qpos=args[1].qpos.at[:, 7:].add(nudge))
         tracks.append(_tracks(qpos[0], own.hinge_index[0]))
-        nudged.append(_tracks(_run(executable, (args[0], data0, *args[2:]))[0][0],
-                              own.hinge_index[0]))  # fmt: skip
-        rows.append({"robot": name, "hinges": int(own.num_hinges[0]), "dofs": own.cost.dofs,
-                     "contacts": own.cost.contacts, "compile_s": compile_s, "run_s": run_s})  # fmt: skip
+        rows.append(
+            {
+                "robot": name,
+                "hinges": int(own.num_hinges[0]),
+                "dofs": own.cost.dofs,
+                "contacts": own.cost.contacts,
+                "compile_s": compile_s,
+                "run_s": run_s,
+            }
+        )
         print(f"own {name}: compile {compile_s:.1f} s, run {run_s:.2f} s", flush=True)
-    return tracks, nudged, rows
+    return tracks, rows
 
 
 def run_grouping(names: list[str], controls: list, cfg: SimConfig, max_waste: float):
@@ -138,11 +153,21 @@ def run_grouping(names: list[str], controls: list, cfg: SimConfig, max_waste: fl
         qpos, run_s = _run(executable, args)
         for k, i in enumerate(members):
             tracks[i] = _tracks(qpos[k], padded.hinge_index[k, : padded.num_hinges[k]])
-        rows.append({"robots": [names[i] for i in members], "dofs": padded.cost.dofs,
-                     "contacts": padded.cost.contacts, "waste": padded.waste,
-                     "compile_s": compile_s, "run_s": run_s})  # fmt: skip
-        print(f"padded {rows[-1]['robots']}: waste {padded.waste:.2f}, "
-              f"compile {compile_s:.1f} s, run {run_s:.2f} s", flush=True)  # fmt: skip
+        rows.append(
+            {
+                "robots": [names[i] for i in members],
+                "dofs": padded.cost.dofs,
+                "contacts": padded.cost.contacts,
+                "waste": padded.waste,
+                "compile_s": compile_s,
+                "run_s": run_s,
+            }
+        )
+        print(
+            f"padded {rows[-1]['robots']}: waste {padded.waste:.2f}, "
+            f"compile {compile_s:.1f} s, run {run_s:.2f} s",
+            flush=True,
+        )
     return tracks, rows
 
 
@@ -179,7 +204,7 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=32, help="controllers per robot")
     parser.add_argument("--seconds", type=float, default=60.0, help="trial length (fitness)")
     parser.add_argument("--check-seconds", type=float, default=5.0, help="trajectory check")
-    parser.add_argument("--max-waste", default="inf", help="comma list; inf = one union")
+    parser.add_argument("--max-waste", default="inf,2", help="comma list; inf: one union")
     parser.add_argument("--nudge", type=float, default=1e-6, help="rad, for the noise floor")
     parser.add_argument("--x64", action="store_true", help="MJX in float64")
     parser.add_argument("--seed", type=int, default=0)
@@ -191,30 +216,45 @@ def main() -> None:
     periods, check = num_periods(args.seconds, cfg), num_periods(args.check_seconds, cfg)
     if check > periods:
         parser.error("--check-seconds is longer than --seconds")
-    controls = _controls(names, cfg, periods, args.trials, args.seed)
-    own, nudged, own_rows = run_own(names, controls, cfg, args.nudge)
+    controls = _controls(names, cfg, periods, args.trials, args.seed, args.nudge)
+    own, own_rows = run_own(names, controls, cfg)
+    exact = slice(0, args.trials)  # runs with the exact set-points; the rest are nudged
     result = {
-        "meta": {"device": str(jax.devices()[0]), "jax": jax.__version__, "x64": args.x64,
-                 "host": platform.node(), "cpu_count": os.cpu_count(), "trials": args.trials,
-                 "seconds": args.seconds, "check_seconds": args.check_seconds,
-                 "nudge": args.nudge, "timestep": cfg.timestep},
+        "meta": {
+            "device": str(jax.devices()[0]),
+            "jax": jax.__version__,
+            "x64": args.x64,
+            "host": platform.node(),
+            "cpu_count": os.cpu_count(),
+            "trials": args.trials,
+            "seconds": args.seconds,
+            "check_seconds": args.check_seconds,
+            "nudge": args.nudge,
+            "timestep": cfg.timestep,
+        },
         "own": own_rows,
         "own_run_s": sum(r["run_s"] for r in own_rows),
         "own_compile_s": sum(r["compile_s"] for r in own_rows),
-        "floor": [_compare(o, n, check, cfg, args.seconds) for o, n in zip(own, nudged)],
+        "floor": [_compare(o[exact], o[args.trials :], check, cfg, args.seconds) for o in own],
         "groupings": [],
-    }  # fmt: skip
+    }
     own_work = sum(r["dofs"] + r["contacts"] for r in own_rows)
     for max_waste in (float(w) for w in args.max_waste.split(",")):
         tracks, rows = run_grouping(names, controls, cfg, max_waste)
         work = sum(len(r["robots"]) * (r["dofs"] + r["contacts"]) for r in rows)
-        result["groupings"].append({
-            "max_waste": max_waste, "batches": rows, "work_ratio": work / own_work,
-            "run_s": sum(r["run_s"] for r in rows),
-            "compile_s": sum(r["compile_s"] for r in rows),
-            "robots": [_compare(own[i], tracks[i], check, cfg, args.seconds)
-                       for i in range(len(names))],
-        })  # fmt: skip
+        result["groupings"].append(
+            {
+                "max_waste": max_waste,
+                "batches": rows,
+                "work_ratio": work / own_work,
+                "run_s": sum(r["run_s"] for r in rows),
+                "compile_s": sum(r["compile_s"] for r in rows),
+                "robots": [
+                    _compare(own[i][exact], tracks[i][exact], check, cfg, args.seconds)
+                    for i in range(len(names))
+                ],
+            }
+        )
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)
     print(_table(result))

@@ -21,10 +21,13 @@ robot fills the slots its links map to with its own MJCF elements, attributes un
 (the same geoms in the same moving body with the same contacts), the rest with padding.
 
 Inert padding, numerically (after compiling the robot's padded MJCF):
-- a spare part set in a used slot: geoms of size 1e-4 m and mass 0 at the link's origin,
-  the centre of its core or servo box, so they never touch the floor (the box would have to
-  sink half its height into it) and add nothing to the link's inertia;
-- an unused slot: its body sits at its parent's origin with the same tiny geoms, its
+- every padding geom has the types and contact bits its union geom needs, but size 1e-4 m,
+  mass 0, margin -1 m and gap 1 m: its contacts, with the floor or (self_collision) with
+  anything, are never active, in MJX (active below margin1 + margin2) or in MuJoCo C (below
+  max margin - max gap);
+- a spare part set in a used slot: padding geoms around the link's origin (each on its own
+  spot of a 3 mm grid), the centre of its core or servo box, well inside the robot;
+- an unused slot: its body sits at its parent's origin with padding geoms only, its
   placeholder inertia (the compiler needs one) is set to mass 0 and inertia 0, its joint
   axis to 0 (a zero-axis hinge has no motion subspace: it stays at q = 0 exactly and couples
   to nothing), its dof armature to 1e-6 (keeps the mass matrix regular while adding little to
@@ -51,9 +54,10 @@ capsule). The padding waste of a group is R * work(union) / sum of work(robot) -
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
 from functools import partial
 
 import jax
@@ -70,10 +74,11 @@ Signature = tuple[tuple[str, str, str], ...]
 PartSet = tuple[ET.Element, ...]
 
 TINY = "0.0001"  # size (m) of a padding geom
+SPACING = 3e-4  # m between padding geoms
 INERT_ARMATURE = 1e-6  # armature of a padding dof
 FLOOR_CONTACTS = {"sphere": 1, "capsule": 2, "box": 4}  # candidate contacts with a plane
-# mjx.Model metadata that MJX never reads; copied from the first robot so models stack.
 _DEFAULT = SimConfig()
+# mjx.Model metadata that MJX never reads; copied from the first robot so models stack.
 _UNREAD = ("body_sameframe", "geom_sameframe", "site_sameframe", "body_simple", "dof_simplenum")
 
 
@@ -105,8 +110,10 @@ def _part_sets(body: ET.Element) -> dict[Signature, list[PartSet]]:
         sets[-1].append(geom)
     found: dict[Signature, list[PartSet]] = {}
     for part in sets:
-        sig = tuple((g.get("type", "sphere"), g.get("contype", "1"), g.get("conaffinity", "1"))
-                    for g in part)  # fmt: skip
+        sig = tuple(
+            (g.get("type", "sphere"), g.get("contype", "1"), g.get("conaffinity", "1"))
+            for g in part
+        )
         found.setdefault(sig, []).append(tuple(part))
     return found
 
@@ -167,8 +174,10 @@ def _new(link: _Link, r: int) -> _Slot:
 
 
 def _joined(counts: dict[Signature, int], link: _Link) -> dict[Signature, int]:
-    return {sig: max(counts.get(sig, 0), len(link.parts.get(sig, ())))
-            for sig in sorted({*counts, *link.parts})}  # fmt: skip
+    return {
+        sig: max(counts.get(sig, 0), len(link.parts.get(sig, ())))
+        for sig in sorted({*counts, *link.parts})
+    }
 
 
 @dataclass(frozen=True)
@@ -278,47 +287,71 @@ def _copy(element: ET.Element, **attrib: str) -> ET.Element:
     return ET.Element(element.tag, {**kept, **attrib})
 
 
-def _tiny(template: PartSet) -> list[ET.Element]:
-    """Padding geoms shaped like `template`: same types and contacts, tiny, massless, at 0."""
-    return [
-        ET.Element("geom", {
-            "type": g.get("type", "sphere"), "contype": g.get("contype", "1"),
-            "conaffinity": g.get("conaffinity", "1"), "mass": "0",
-            "size": " ".join([TINY] * len(g.get("size").split())),
-        })
-        for g in template
-    ]  # fmt: skip
+@dataclass
+class _Writer:
+    """Writes robot r's padded MJCF bodies; servos go to `servos`."""
 
+    r: int
+    names: dict[int, str]
+    templates: _Templates
+    servos: ET.Element
+    spots: Iterator[int] = field(default_factory=itertools.count)
 
-def _emit(
-    slot: _Slot, r: int, names: dict[int, str], templates: _Templates, servos: ET.Element
-) -> ET.Element:
-    """Robot r's padded MJCF <body> of a slot and its children; their servos go to `servos`."""
-    link, name = slot.links.get(r), names[id(slot)]
-    body = ET.Element("body", {"name": name})
-    if link is not None:
-        body.attrib.update(_copy(link.body, name=name).attrib)
-        body.append(_copy(link.joint, name=name))
-    else:
-        ET.SubElement(body, "inertial", {"pos": "0 0 0", "mass": "1", "diaginertia": "1 1 1"})
-        body.append(_copy(templates.joint, name=name))
-    if body[-1].tag == "joint":
-        servo = link.actuator if link is not None else templates.actuator
-        servos.append(_copy(servo, name=name, joint=name))
-    for sig, count in slot.counts.items():
-        own = link.parts.get(sig, []) if link is not None else []
-        body.extend(_copy(geom) for part in own for geom in part)
-        for _ in range(count - len(own)):
-            body.extend(_tiny(templates.parts[sig]))
-    body.extend(_emit(child, r, names, templates, servos) for child in slot.children)
-    return body
+    def body(self, slot: _Slot) -> ET.Element:
+        """The <body> of a slot, with its children's."""
+        link, name = slot.links.get(self.r), self.names[id(slot)]
+        if link is not None:
+            body = _copy(link.body, name=name)
+            body.append(_copy(link.joint, name=name))
+        else:
+            body = ET.Element("body", {"name": name})
+            ET.SubElement(body, "inertial", {"pos": "0 0 0", "mass": "1", "diaginertia": "1 1 1"})
+            body.append(_copy(self.templates.joint, name=name))
+        if body[-1].tag == "joint":
+            servo = link.actuator if link is not None else self.templates.actuator
+            self.servos.append(_copy(servo, name=name, joint=name))
+        for sig, count in slot.counts.items():
+            own = link.parts.get(sig, []) if link is not None else []
+            body.extend(_copy(geom) for part in own for geom in part)
+            for _ in range(count - len(own)):
+                body.extend(self.padding(self.templates.parts[sig]))
+        body.extend(self.body(child) for child in slot.children)
+        return body
+
+    def padding(self, template: PartSet) -> list[ET.Element]:
+        """Padding geoms shaped like `template` (types, contype, conaffinity; module docstring).
+
+        Each sits at its own spot of a 3 mm grid around the body origin, so that padding
+        geoms do not overlap: MuJoCo C would list every overlapping pair as a contact.
+        """
+        geoms = []
+        for g in template:
+            k = next(self.spots)
+            spot = [SPACING * (k // 10**axis % 10 - 4.5) for axis in range(3)]
+            geoms.append(
+                ET.Element(
+                    "geom",
+                    {
+                        "type": g.get("type", "sphere"),
+                        "contype": g.get("contype", "1"),
+                        "conaffinity": g.get("conaffinity", "1"),
+                        "mass": "0",
+                        "size": " ".join([TINY] * len(g.get("size").split())),
+                        "pos": " ".join(f"{x:.6g}" for x in spot),
+                        "margin": "-1",
+                        "gap": "1",
+                    },
+                )
+            )
+        return geoms
 
 
 def _padded_model(
     scene: ET.Element, root: _Slot, r: int, names: dict[int, str], templates: _Templates
 ) -> mujoco.MjModel:
     """Compile robot r's padded MJCF, then make its unused slots inert (module docstring)."""
-    scene.find("worldbody").append(_emit(root, r, names, templates, scene.find("actuator")))
+    writer = _Writer(r, names, templates, scene.find("actuator"))
+    scene.find("worldbody").append(writer.body(root))
     model = mujoco.MjModel.from_xml_string(ET.tostring(scene, encoding="unicode"))
     for slot in root.preorder()[1:]:
         if r not in slot.links:
@@ -385,6 +418,7 @@ class PaddedBatch:
     cfg: SimConfig
     mj_models: tuple[mujoco.MjModel, ...]  # padded, one per robot, for MuJoCo C
     mjx_model: mjx.Model  # the padded models stacked, leading axis = robot
+    data0: mjx.Data  # each robot's reset state, stacked
     hinge_index: np.ndarray  # (robots, max hinges) int32 union actuators, padded num_actuators
     num_hinges: np.ndarray  # (robots,) int32
     cost: Cost  # of the union
@@ -407,9 +441,30 @@ class PaddedBatch:
     def waste(self) -> float:
         return waste(self.costs, self.cost)
 
-    def initial_data(self) -> mjx.Data:
-        """Each robot's reset state, stacked (leading axis = robot)."""
-        return jax.vmap(mjx.make_data)(self.mjx_model)
+
+def _batch(
+    bodies: Sequence[Module],
+    cfg: SimConfig,
+    models: Sequence[mujoco.MjModel],
+    hinge_index: np.ndarray,
+    num_hinges: np.ndarray,
+    cost: Cost,
+    costs: Sequence[Cost],
+) -> PaddedBatch:
+    """A PaddedBatch of these models, with the stacked mjx.Model and reset states."""
+    mjx_model = _stack_models(models)
+    data0 = jax.vmap(mjx.make_data)(mjx_model)
+    return PaddedBatch(
+        tuple(bodies),
+        cfg,
+        tuple(models),
+        mjx_model,
+        data0,
+        hinge_index,
+        num_hinges,
+        cost,
+        tuple(costs),
+    )
 
 
 def compile(bodies: Sequence[Module], cfg: SimConfig = _DEFAULT) -> PaddedBatch:
@@ -427,23 +482,16 @@ def compile(bodies: Sequence[Module], cfg: SimConfig = _DEFAULT) -> PaddedBatch:
         for k, slot in enumerate(slots[1:]):
             if r in slot.links:
                 index[r, slot.links[r].hinge] = k
-    return PaddedBatch(
-        bodies=tuple(bodies), cfg=cfg, mj_models=tuple(models),
-        mjx_model=_stack_models(models), hinge_index=index, num_hinges=num_hinges,
-        cost=_cost(root), costs=tuple(_cost(_new(link, 0)) for _, link in scenes),
-    )  # fmt: skip
+    own = [_cost(_new(link, 0)) for _, link in scenes]
+    return _batch(bodies, cfg, models, index, num_hinges, _cost(root), own)
 
 
 def single(body: Module, cfg: SimConfig = _DEFAULT) -> PaddedBatch:
     """A robot's own, unpadded model (lsevo.model.mj_model) as a batch of one."""
     ((_, link),) = _scenes([body], cfg)
     model = mj_model(body, cfg)
-    cost = _cost(_new(link, 0))
-    return PaddedBatch(
-        bodies=(body,), cfg=cfg, mj_models=(model,), mjx_model=_stack([mjx.put_model(model)]),
-        hinge_index=np.arange(model.nu, dtype=np.int32)[None],
-        num_hinges=np.array([model.nu], np.int32), cost=cost, costs=(cost,),
-    )  # fmt: skip
+    cost, index = _cost(_new(link, 0)), np.arange(model.nu, dtype=np.int32)[None]
+    return _batch([body], cfg, [model], index, np.array([model.nu], np.int32), cost, [cost])
 
 
 # --- grouping ----------------------------------------------------------------------------
@@ -456,12 +504,16 @@ def costs(bodies: Sequence[Module], cfg: SimConfig = _DEFAULT) -> tuple[Cost, tu
 
 
 def group(
-    bodies: Sequence[Module], cfg: SimConfig = _DEFAULT, max_waste: float = 0.25
+    bodies: Sequence[Module], cfg: SimConfig = _DEFAULT, max_waste: float = 2.0
 ) -> list[list[int]]:
     """Split bodies into groups (lists of indices) whose padded unions waste <= max_waste.
 
     Agglomerative: from singletons, repeatedly merge the two groups whose union wastes
     least while that waste is at most max_waste. Groups are sorted by their first index.
+    The default is generous because small batches are latency-bound on a GPU (mjx-notes:
+    600 lanes ran at about a third of the per-lane rate of 32,768), where one more
+    sequential batch can cost more than padding; experiments/padding.py measures both.
+    For the 20 suite robots it gives 2 groups (one union wastes 3.2).
     """
     if not max_waste >= 0:
         raise ValueError(f"max_waste must be >= 0, got {max_waste}")
@@ -480,8 +532,9 @@ def group(
             break
         groups[a] += groups.pop(b)
         pairs = {p: w for p, w in pairs.items() if a not in p and b not in p}
-        pairs.update({(min(a, c), max(a, c)): merged_waste(min(a, c), max(a, c))
-                      for c in groups if c != a})  # fmt: skip
+        pairs.update(
+            {(min(a, c), max(a, c)): merged_waste(min(a, c), max(a, c)) for c in groups if c != a}
+        )
     return sorted(sorted(members) for members in groups.values())
 
 
@@ -516,7 +569,7 @@ def simulate(
 
 def make_simulate(every: int = 1) -> Callable[..., jax.Array]:
     """`simulate` jitted and vmapped over robots, then runs: (mx, data0, hinge_index, controls)
-    of a batch (PaddedBatch.mjx_model, .initial_data(), .hinge_index) and controls (robots,
+    of a batch (PaddedBatch.mjx_model, .data0, .hinge_index) and controls (robots,
     runs, steps, max hinges) -> qpos (robots, runs, steps // every, nq)."""
     one = partial(simulate, every=every)
     return jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, None, None, 0))))

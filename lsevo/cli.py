@@ -197,6 +197,49 @@ def cmd_report(args: argparse.Namespace) -> None:
     print("\n".join(map(str, written)))
 
 
+def best_evaluation(frame, robot: str, learner: str | None, repetition: int | None):
+    """The fastest stable evaluation of a robot (optionally of one learner / repetition)."""
+    pick = frame[(frame.robot == robot) & ~frame.unstable & frame.fitness.notna()]
+    for column, value in (("learner", learner), ("repetition", repetition)):
+        if value is not None:
+            pick = pick[pick[column] == value]
+    if pick.empty:
+        what = ", ".join(
+            f"{k} {v}"
+            for k, v in (("robot", robot), ("learner", learner), ("repetition", repetition))
+            if v is not None
+        )
+        raise UsageError(f"no stable evaluation of {what} in the results")
+    return pick.loc[pick.fitness.idxmax()]
+
+
+def cmd_render(args: argparse.Namespace) -> None:
+    from lsevo import render, results
+    from lsevo.config import ConfigError, from_dict
+
+    try:
+        frame, manifest = results.load([args.dir])
+        cfg = from_dict(manifest["config"], str(Path(args.dir) / results.MANIFEST))
+    except (ValueError, OSError, ConfigError) as e:
+        raise UsageError(str(e)) from e
+    best = best_evaluation(frame, args.robot, args.learner, args.repetition)
+    name, body = _resolve(args.robot)
+    out = Path(args.out or Path(args.dir) / "render" / f"{name}-{best.learner}.gif")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    seconds = args.seconds or cfg.trial_seconds
+    try:
+        path, speed = render.gait_video(
+            body, np.asarray(best.params), out, seconds, cfg.sim, rule=cfg.neighbours
+        )
+    except render.RenderError as e:
+        raise UsageError(str(e)) from e
+    print(
+        f"{path}: {name}, {best.learner} repetition {best.repetition} evaluation "
+        f"{best.evaluation}: {best.fitness:.3f} cm/s in the experiment, {speed:.3f} cm/s "
+        f"in this {seconds:g} s MuJoCo C replay"
+    )
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="lsevo", description="Lifetime learning for modular robots.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -229,6 +272,15 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, metavar="DIR", help="results directory")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=cmd_run)
+    ren = sub.add_parser("render", help="film the best controller found for a robot (GIF/MP4)")
+    ren.add_argument("dir", help="results directory")
+    ren.add_argument("--robot", required=True)
+    ren.add_argument("--learner", help="only this learner's runs")
+    ren.add_argument("--repetition", type=int, help="only this run (with --learner)")
+    ren.add_argument("--best", action="store_true", help="the fastest evaluation (the default)")
+    ren.add_argument("--seconds", type=float, help="replay length (default: the trial length)")
+    ren.add_argument("--out", metavar="FILE", help="default DIR/render/ROBOT-LEARNER.gif")
+    ren.set_defaults(func=cmd_render)
     rep = sub.add_parser("report", help="report on an experiment's results (Markdown, HTML, JSON)")
     rep.add_argument(
         "dirs",

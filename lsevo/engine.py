@@ -212,7 +212,7 @@ class Engine:
         )
         valid = jnp.concatenate([masks[k].reshape(-1) for k in members])
         order = jnp.argsort(~valid, stable=True)[:lanes]
-        data0 = sim.batch.initial_data()
+        data0 = sim.batch.data0
         hinge_index = jnp.asarray(sim.batch.hinge_index)
 
         def lane(slot, p):

@@ -1,7 +1,9 @@
 """Tests of lsevo.batch: padded batches are exact, hinge maps are right, bad input is refused.
 
 Exactness is proven mainly in MuJoCo C (float64, fast): every bundled robot, padded in one
-union of all 22 (the most padding there is), follows its own model's trajectory. One short
+union of all 22 and two small bodies (the most padding there is), follows its own model's
+trajectory, under gait-like controls (5 s; faster sines make the 4-iteration solver, and
+so the gait, chaotic: a 1e-10 nudge of the own model alone then grows past 1e-4). One short
 MJX check runs three small bodies vmapped in one stacked batch against the unpadded model.
 """
 
@@ -73,6 +75,26 @@ def test_every_robot_follows_its_own_model_in_c(union):
         assert np.linalg.norm(own[-1, :2] - own[0, :2]) > 0.01 or n == 0, r  # it did move
 
 
+@pytest.mark.parametrize(
+    "cfg",
+    [SimConfig(collision="boxes"), SimConfig(self_collision=True, frames_collide=True)],
+    ids=["boxes", "self-collision"],
+)
+def test_padding_is_inert_in_other_contact_settings(cfg):
+    """Padding geoms touch nothing, not even each other, whatever may collide."""
+    bodies = [robots.load(name) for name in ("spider", "salamander", "linkin", "blokky")]
+    padded, steps = batch.compile(bodies, cfg), round(1.0 / cfg.timestep)
+    for r, body in enumerate(bodies):
+        n, index = padded.num_hinges[r], padded.hinge_index[r, : padded.num_hinges[r]]
+        u = _controls(n, steps, cfg, seed=r)
+        padded_u = np.zeros((steps, padded.num_actuators))
+        padded_u[:, index] = u
+        own = _qpos_c(mj_model(body, cfg), u)
+        qpos = _qpos_c(padded.mj_models[r], padded_u)
+        assert np.abs(qpos[:, :7] - own[:, :7]).max() < 1e-8, r
+        assert np.abs(qpos[:, 7 + index] - own[:, 7:]).max() < 1e-8, r
+
+
 def test_hinge_maps_and_masses(union):
     nu = union.num_actuators
     assert union.hinge_index.shape == (len(union.bodies), union.num_hinges.max())
@@ -135,8 +157,10 @@ def test_mjx_batch_matches_the_unpadded_model():
     Euler keeps the two MJX compilations short; the padding does not depend on it.
     """
     cfg = SimConfig(integrator="Euler")
-    bodies = [parse(text) for text in ["core{front: H[B]}", *EXTRA[1:],
-                                       "core{back: H[B{front: H}], front: H}"]]  # fmt: skip
+    bodies = [
+        parse(text)
+        for text in ["core{front: H[B]}", *EXTRA[1:], "core{back: H[B{front: H}], front: H}"]
+    ]
     padded = batch.compile(bodies, cfg)
     r = 2  # not the first robot: its mjx.Model is assembled by lsevo.batch, not put_model
     put = jax.tree.leaves(mjx.put_model(padded.mj_models[r]))
@@ -148,10 +172,10 @@ def test_mjx_batch_matches_the_unpadded_model():
     for k, n in enumerate(padded.num_hinges):
         u[k, 0, :, :n] = _controls(n, steps, cfg, seed=k)
     simulate = batch.make_simulate(every)
-    qpos = np.asarray(simulate(padded.mjx_model, padded.initial_data(), padded.hinge_index, u))
+    qpos = np.asarray(simulate(padded.mjx_model, padded.data0, padded.hinge_index, u))
     own = batch.single(bodies[r], cfg)
     own_u = u[r : r + 1, :, :, : own.max_hinges]
-    own_qpos = np.asarray(simulate(own.mjx_model, own.initial_data(), own.hinge_index, own_u))
+    own_qpos = np.asarray(simulate(own.mjx_model, own.data0, own.hinge_index, own_u))
     index = padded.hinge_index[r]
     assert qpos.shape == (3, 1, steps // every, padded.mj_models[0].nq)
     assert np.isfinite(qpos).all()

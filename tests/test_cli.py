@@ -119,3 +119,57 @@ def test_evaluate_json_reports_speeds_and_summary(capsys, tmp_path):
     assert len(out["speeds"]) == 4 and out["summary"]["n"] == 4
     assert out["summary"]["unstable"] == 0
     assert out["summary"]["max"] < 0.2  # zero weights: the robot stands still
+
+
+def _results_dir(tmp_path):
+    import pandas as pd
+
+    from lsevo import results
+
+    out = tmp_path / "res"
+    rng = np.random.default_rng(0)
+    rows = [
+        {
+            "learner": "random",
+            "robot": "spider",
+            "repetition": 0,
+            "evaluation": i,
+            "fitness": f,
+            "unstable": np.isnan(f),
+            "params": list(rng.uniform(size=18)),
+        }
+        for i, f in enumerate([1.0, 3.0, np.nan, 2.0])
+    ]
+    results.write_evaluations(out, pd.DataFrame(rows), "part")
+    experiment = {
+        "learners": ["random"],
+        "robots": ["spider"],
+        "repetitions": 1,
+        "budget": 60,
+        "trial_seconds": 1.0,
+        "seed": 0,
+    }
+    results.write_manifest(out, {"config": {"experiment": experiment}})
+    return out, rows
+
+
+def test_render_films_the_fastest_controller(tmp_path, capsys):
+    from lsevo import robots
+    from lsevo.model import SimConfig
+    from lsevo.trial import speeds_c
+
+    out, rows = _results_dir(tmp_path)
+    gif = tmp_path / "best.gif"
+    assert main(["render", str(out), "--robot", "spider", "--out", str(gif)]) == 0
+    text = capsys.readouterr().out
+    assert "evaluation 1" in text and gif.stat().st_size > 10_000
+    replayed = float(text.split("cm/s in the experiment, ")[1].split(" cm/s")[0])
+    expected = speeds_c(robots.load("spider"), np.array([rows[1]["params"]]), SimConfig(), 1.0)
+    assert replayed == pytest.approx(expected[0], abs=1e-3)
+
+
+def test_render_without_matching_runs_is_a_user_error(tmp_path, capsys):
+    out, _ = _results_dir(tmp_path)
+    assert main(["render", str(out), "--robot", "spider", "--learner", "bo"]) == 2
+    assert "no stable evaluation" in capsys.readouterr().err
+    assert main(["render", str(tmp_path / "nothing"), "--robot", "spider"]) == 2
