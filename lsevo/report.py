@@ -164,7 +164,7 @@ class Analysis:
     robots: pd.DataFrame | None  # robot_measures; None without a finished run
     table: pd.DataFrame | None  # learner_measures; None without a finished run
     tests: dict[str, stats.Comparison]  # empty when untested
-    untested: str  # why there are no tests, if there are none
+    untested: dict[str, str]  # measure -> why it was not tested
 
 
 def analyse(results: pd.DataFrame, manifest: dict, sources: Sequence[str] = ()) -> Analysis:
@@ -176,12 +176,14 @@ def analyse(results: pd.DataFrame, manifest: dict, sources: Sequence[str] = ()) 
     evaluations = results[results["learner"].isin(learners)]
     facts = (section, tuple(sources), run_table, learners, evaluations)
     if not learners:
-        return Analysis(*facts, None, None, {}, NOTHING)
+        return Analysis(*facts, None, None, {}, {m: NOTHING for m in stats.MEASURES})
     robots = measures.robot_measures(evaluations, budget)
-    try:
-        tests, untested = stats.compare_learners(robots), ""
-    except ValueError as e:
-        tests, untested = {}, str(e)
+    tests, untested = {}, {}
+    for measure in stats.MEASURES:  # a measure that cannot be tested leaves the others be
+        try:
+            tests |= stats.compare_learners(robots, measures=(measure,))
+        except ValueError as e:
+            untested[measure] = str(e)
     return Analysis(*facts, robots, measures.learner_measures(robots), tests, untested)
 
 
@@ -367,10 +369,9 @@ def _test(test: stats.Test) -> dict[str, Any]:
 
 def summarise_tests(analysis: Analysis) -> dict[str, dict[str, Any]]:
     """Per measure: the test, statistic, p-value, post-hoc tests, and the checks behind them."""
-    if not analysis.tests:
-        empty = {"test": None, "statistic": None, "p_value": None, "posthoc": []}
-        return {_key(measure): empty | {"reason": analysis.untested} for measure, *_ in TABLE}
-    return {
+    empty = {"test": None, "statistic": None, "p_value": None, "posthoc": []}
+    untested = {_key(m): empty | {"reason": why} for m, why in analysis.untested.items()}
+    return untested | {
         _key(measure): _test(comparison.test)
         | {
             "significant": comparison.significant,
@@ -502,7 +503,7 @@ def table_blocks(analysis: Analysis) -> list[Block]:
     """Table 2: the six measures per learner, with the test used and its p-value."""
     blocks: list[Block] = [Heading("1. Measures per learner (the paper's Table 2)")]
     if analysis.table is None:
-        return [*blocks, Text(f"No measures: {analysis.untested}.")]
+        return [*blocks, Text(f"No measures: {NOTHING}.")]
     blocks.append(
         Text(
             f"Over the robots with a finished run: MBF (mean best fitness, {UNIT}) and AES "
@@ -582,11 +583,16 @@ def statistics_blocks(analysis: Analysis) -> list[Block]:
             "test. A significant result gets pairwise post-hoc tests, Bonferroni-corrected."
         ),
     ]
-    if not analysis.tests:
-        return [*blocks, Text(f"No tests: {analysis.untested}.")]
-    return blocks + [
-        block for comparison in analysis.tests.values() for block in _comparison_blocks(comparison)
-    ]
+    untested = [Text(f"{m} not tested: {why}.") for m, why in analysis.untested.items()]
+    return (
+        blocks
+        + untested
+        + [
+            block
+            for comparison in analysis.tests.values()
+            for block in _comparison_blocks(comparison)
+        ]
+    )
 
 
 def _figure(plot: Plot) -> list[Block]:

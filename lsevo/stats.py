@@ -15,7 +15,7 @@ Every decision is kept in the returned :class:`Comparison` so that a report can 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations
 from typing import Literal
@@ -212,16 +212,20 @@ def compare_variances(
 
 
 def compare_learners(
-    robots: pd.DataFrame, alpha: float = ALPHA, center: Center = "median"
+    robots: pd.DataFrame,
+    alpha: float = ALPHA,
+    center: Center = "median",
+    measures: Sequence[str] = tuple(MEASURES),
 ) -> dict[str, Comparison]:
-    """The paper's six tests (MBF, AES, ROB-MBF, ROB-AES, CON-MBF, CON-AES) on `robot_measures`.
+    """The paper's tests (MBF, AES, ROB-MBF, ROB-AES, CON-MBF, CON-AES) on `robot_measures`.
 
     Each learner's group holds one value per robot.
     """
     compare = {"means": compare_means, "variances": compare_variances}
     by_learner = robots.groupby(level="learner")
     results = {}
-    for measure, (column, kind) in MEASURES.items():
+    for measure in measures:
+        column, kind = MEASURES[measure]
         groups = {name: values.to_numpy() for name, values in by_learner[column]}
         results[measure] = compare[kind](groups, measure, alpha, center)
     return results

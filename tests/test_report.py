@@ -230,7 +230,7 @@ def test_one_learner_is_not_tested(tmp_path, capsys):
     markdown, _, summary = read(tmp_path / "r")
     assert list(summary["learners"]) == ["nipes"]
     assert "needs at least 2 groups" in summary["tests"]["AES"]["reason"]
-    assert "No tests: " in markdown and "| MBF | " in markdown and "not tested" in markdown
+    assert "AES not tested: " in markdown and "| MBF | " in markdown and "not tested" in markdown
     assert "Without a finished run, left out below: BO, RevDE." in markdown
     assert summary["progress"]["not_started_runs"] == 24
 
@@ -305,3 +305,14 @@ def test_bad_results_exit_2_with_a_clear_message(tmp_path, capsys, setup):
     error = capsys.readouterr().err
     assert error.startswith("lsevo report: error: ") and message in error
     assert not (tmp_path / "results" / "report" / "report.md").exists()
+
+
+def test_a_measure_that_cannot_be_tested_leaves_the_others_tested(tmp_path, capsys):
+    # One repetition per robot: CON (std over runs) is undefined, MBF and AES still tested.
+    frame = evaluations()
+    write_experiment(tmp_path, frame[frame["repetition"] == 0])
+    report([tmp_path, "--out", tmp_path / "r"], capsys)
+    markdown, _, summary = read(tmp_path / "r")
+    assert summary["tests"]["CON_MBF"]["test"] is None
+    assert summary["tests"]["MBF"]["test"] in ("f_oneway", "kruskal")
+    assert "CON-MBF not tested: " in markdown
