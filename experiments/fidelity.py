@@ -58,8 +58,8 @@ def run_mjx(args: argparse.Namespace) -> None:
             f"search best {np.nanmax(cand_speed):.2f} ({time.time() - t0:.0f} s)",
             flush=True,
         )
-    with open(args.out, "w") as f:
-        json.dump(out, f)
+        with open(args.out, "w") as f:  # after every robot: a long run keeps what it has done
+            json.dump(out, f)
 
 
 def _summary(ref: np.ndarray, other: np.ndarray) -> dict[str, float]:

@@ -302,21 +302,36 @@ def plane(robots: Sequence[str], axes: Sequence[str] = AXES) -> Traits:
     return Traits(tuple(axes), table, "natural", "traits on their natural [0, 1] range")
 
 
+def suite_plot(names: Sequence[str], out: Path) -> Plot:
+    """Section 6: a rendered image of every robot of the experiment, named."""
+    from lsevo.render import RenderError, suite_figure
+
+    caption = "The robots of this experiment in their neutral pose"
+    path = f"{FIGURES}/suite.png"
+    (out / FIGURES).mkdir(parents=True, exist_ok=True)
+    try:
+        suite_figure(names, out / path)
+    except (RenderError, LookupError) as e:
+        return Plot(caption, note=f"not drawn: {e.args[0] if e.args else e}")
+    return Plot(caption, path)
+
+
 def draw(analysis: Analysis, traits: Traits, out: Path) -> dict[str, Plot]:
-    """The learning curves and the landscape as PNG files under out/figures."""
+    """The learning curves, the landscape and the robots as PNG files under out/figures."""
     x, y = traits.axes
     captions = {
         "learning_curves": "Mean best-so-far fitness per robot, 95 % band (±1.96 SE)",
         "landscape": f"Fitness landscape of the robots' MBF over {x} × {y}, per learner",
     }
+    suite = {"suite": suite_plot(analysis.experiment["robots"], out)}
     if analysis.robots is None:
-        return {
+        return suite | {
             name: Plot(caption, note=f"not drawn: {NOTHING}") for name, caption in captions.items()
         }
     curves = measures.learning_curves(analysis.evaluations, analysis.experiment["budget"])
     curves_file = f"{FIGURES}/learning_curves.png"
     plot_learning_curves(curves, out / curves_file)
-    plots = {"learning_curves": Plot(captions["learning_curves"], curves_file)}
+    plots = suite | {"learning_curves": Plot(captions["learning_curves"], curves_file)}
     if traits.table is None:
         return {**plots, "landscape": Plot(captions["landscape"], note=traits.note)}
     landscape_file = f"{FIGURES}/landscape_{x}_{y}.png"
@@ -662,6 +677,8 @@ def document(report: Report) -> list[Block]:
         *statistics_blocks(report.analysis),
         *figure_blocks(report.plots, report.traits),
         *champion_blocks(report.champions),
+        Heading("6. The robots"),
+        *_figure(report.plots["suite"]),
     ]
 
 

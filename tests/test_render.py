@@ -93,7 +93,7 @@ def test_mp4_with_ffmpeg(tmp_path):
 
 
 def test_wrong_parameter_count_is_refused(tmp_path):
-    with pytest.raises(ValueError, match=r"\(18,\)"):
+    with pytest.raises(ValueError, match=r"\(batch, 18\)"):
         render.gait_video(robots.load("spider"), np.zeros(17), tmp_path / "v.gif", 0.25)
 
 

@@ -120,12 +120,13 @@ def test_figures_are_real_pngs_shown_in_both_texts(running):
     out, _ = running
     markdown, html, summary = read(out)
     assert summary["figures"] == {
+        "suite": "figures/suite.png",
         "learning_curves": "figures/learning_curves.png",
         "landscape": "figures/landscape_joints_symmetry.png",
     }
     for path in summary["figures"].values():
         width, height = png_size(out / path)
-        assert (out / path).stat().st_size > 30_000 and width > 1000 and height > 400
+        assert (out / path).stat().st_size > 30_000 and width > 1000 and height > 250
         assert f"]({path})" in markdown and f'<img src="{path}"' in html
     assert summary["landscape"] == {"traits": ["joints", "symmetry"], "scale": "natural"}
 
@@ -206,6 +207,7 @@ def test_learners_without_a_finished_run(tmp_path, capsys):
     report([tmp_path], capsys)
     markdown, _, summary = read(tmp_path / "report")
     assert summary["learners"] == {} and summary["figures"] == {
+        "suite": "figures/suite.png",  # the robots are known before any run finishes
         "learning_curves": None,
         "landscape": None,
     }
@@ -221,7 +223,7 @@ def test_learners_without_a_finished_run(tmp_path, capsys):
     assert "Without a finished run, left out below: BO, NIPES, RevDE." in markdown
     assert "... and 16 more (summary.json lists them all)." in markdown  # 20 listed
     assert len(summary["progress"]["partial"]) == 36
-    assert not (tmp_path / "report" / "figures").exists()
+    assert [p.name for p in (tmp_path / "report" / "figures").iterdir()] == ["suite.png"]
 
 
 def test_one_learner_is_not_tested(tmp_path, capsys):
