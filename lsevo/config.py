@@ -174,6 +174,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
         checkpoint_every=_positive_int(
             f"{where}: engine.checkpoint_every", engine.get("checkpoint_every", 1)
         ),
+        lane_growth=growth,
     )
     _check_buildable(cfg, where)
     return cfg

@@ -99,8 +99,9 @@ def plot_learning_curves(curves: pd.DataFrame, path: str | Path, columns: int = 
     for panel in panels[len(robots) :]:
         panel.set_visible(False)
     handles, labels = panels[0].get_legend_handles_labels()
+    separator = "; " if len(robots) > 2 else "\n"  # a narrow figure takes two lines
     title = (
-        f"Learning curves: mean best-so-far fitness; bands: 95 % CI, mean ± 1.96 SE "
+        f"Learning curves: mean best-so-far fitness{separator}bands: 95 % CI, mean ± 1.96 SE "
         f"({_run_counts(curves)})"
     )
     figure.legend(
