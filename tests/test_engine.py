@@ -121,7 +121,7 @@ def test_sharded_over_four_devices_equals_one_device(tiny, uninterrupted, tmp_pa
     key = ["learner", "robot", "repetition", "evaluation"]
     pd.testing.assert_frame_equal(sharded[key], single[key])
     first = (sharded.evaluation < 30).to_numpy()  # RevDE's first generation: same points
-    np.testing.assert_array_equal(np.stack(sharded.params[first]), np.stack(single.params[first]))
+    assert list(sharded.params[first]) == list(single.params[first])
     np.testing.assert_allclose(sharded.fitness[first], single.fitness[first], rtol=1e-4)
     close = np.isclose(sharded.fitness, single.fitness, rtol=1e-3)
     assert close.mean() > 0.9
