@@ -2,8 +2,11 @@
 
 Two phases, so that the MJX part can run on the GPU and the reference on any CPU:
 
-    python experiments/fidelity.py mjx --out fidelity_mjx.json   # GPU: pick and run controllers
-    python experiments/fidelity.py reference fidelity_mjx.json --out docs/fidelity.json
+    python experiments/fidelity.py select --out selected.json    # GPU: pick, run on MJX
+    python experiments/fidelity.py reference selected.json --out docs/fidelity.json
+
+`select --engine c` picks and runs the controllers in MuJoCo C with the fast settings instead
+(no GPU needed): it measures what the settings cost, apart from MJX.
 
 Controllers per robot: `--random` uniform random ones, plus the `--good` fastest of
 `--candidates` random ones (a quick random search on MJX). Gait speed is chaotic, so the good
@@ -22,21 +25,29 @@ import jax
 import numpy as np
 from scipy import stats
 
-from lsevo import robots
+from lsevo import cpg, robots
 from lsevo.model import REFERENCE, SimConfig
 from lsevo.trial import make_trial, speeds_c
 
 ROBOTS = "spider,gecko,snake,babya,insect,penguin"
 
 
-def run_mjx(args: argparse.Namespace) -> None:
-    """Choose controllers and evaluate them on MJX with the default (fast) settings."""
-    out = {"device": str(jax.devices()[0]), "seconds": args.seconds, "robots": {}}
+def _fast_trial(body, seconds: float, engine: str):
+    """(params -> speeds, d) under lsevo's fast settings, on MJX or in MuJoCo C."""
+    if engine == "mjx":
+        trial = make_trial(body, SimConfig(), seconds)
+        return trial, trial.network.num_params
+    return (lambda p: speeds_c(body, p, SimConfig(), seconds)), cpg.network(body).num_params
+
+
+def run_select(args: argparse.Namespace) -> None:
+    """Choose controllers and evaluate them with the default (fast) settings."""
+    device = str(jax.devices()[0]) if args.engine == "mjx" else "MuJoCo C (CPU)"
+    out = {"device": device, "engine": args.engine, "seconds": args.seconds, "robots": {}}
     key = jax.random.key(args.seed)
     for name in args.robots.split(","):
         t0 = time.time()
-        trial = make_trial(robots.load(name), SimConfig(), args.seconds)
-        d = trial.network.num_params
+        trial, d = _fast_trial(robots.load(name), args.seconds, args.engine)
         key, k_cand, k_nudge, k_fill = jax.random.split(key, 4)
         cand = np.asarray(jax.random.uniform(k_cand, (args.candidates, d)))
         cand_speed = np.asarray(trial(cand))
@@ -45,16 +56,16 @@ def run_mjx(args: argparse.Namespace) -> None:
         nudge = 1e-4 * np.asarray(jax.random.normal(k_nudge, good.shape))
         chosen = np.concatenate([cand[: args.random], np.clip(good + nudge, 0, 1)])
         filler = np.asarray(jax.random.uniform(k_fill, (args.candidates - len(chosen), d)))
-        mjx_speed = np.asarray(trial(np.concatenate([chosen, filler])))[: len(chosen)]
+        fast = np.asarray(trial(np.concatenate([chosen, filler])))[: len(chosen)]
         out["robots"][name] = {
             "params": chosen.tolist(),
             "kind": ["random"] * args.random + ["good"] * args.good,
-            "mjx": mjx_speed.tolist(),
+            "fast": fast.tolist(),
             "search_best": float(np.nanmax(cand_speed)),
             "wall_s": time.time() - t0,
         }
         print(
-            f"{name}: d={d} mjx mean {np.nanmean(mjx_speed):.3f} cm/s "
+            f"{name}: d={d} {args.engine} mean {np.nanmean(fast):.3f} cm/s "
             f"search best {np.nanmax(cand_speed):.2f} ({time.time() - t0:.0f} s)",
             flush=True,
         )
@@ -74,7 +85,7 @@ def _summary(ref: np.ndarray, other: np.ndarray) -> dict[str, float]:
 
 def run_reference(args: argparse.Namespace) -> None:
     """MuJoCo C under the reference settings and under the fast settings; a Markdown table."""
-    with open(args.mjx) as f:
+    with open(args.selected) as f:
         data = json.load(f)
     rows = {}
     for name, r in data["robots"].items():
@@ -82,44 +93,47 @@ def run_reference(args: argparse.Namespace) -> None:
         body, params = robots.load(name), np.asarray(r["params"])
         ref = speeds_c(body, params, REFERENCE, data["seconds"])
         fast_c = speeds_c(body, params, SimConfig(), data["seconds"])
-        mjx_speed = np.asarray(r["mjx"], dtype=float)
+        fast = np.asarray(r["fast"], dtype=float)
+        good = np.asarray(r["kind"]) == "good"
         rows[name] = {
             "reference_mean": float(np.nanmean(ref)),
             "reference": ref.tolist(),
-            "mjx": _summary(ref, mjx_speed),
+            "fast": _summary(ref, fast),
             "c_fast": _summary(ref, fast_c),
+            "good_reference_mean": float(np.nanmean(ref[good])),
+            "good_fast_mean": float(np.nanmean(fast[good])),
         }
-        good = np.asarray(r["kind"]) == "good"
-        rows[name]["good_reference_mean"] = float(np.nanmean(ref[good]))
-        rows[name]["good_mjx_mean"] = float(np.nanmean(mjx_speed[good]))
         print(f"{name}: reference {time.time() - t0:.0f} s", flush=True)
-    med = float(np.median([abs(r["mjx"]["rel_diff"]) for r in rows.values()]))
+    med = float(np.median([abs(r["fast"]["rel_diff"]) for r in rows.values()]))
     result = {
         "source": data["device"],
+        "engine": data["engine"],
         "seconds": data["seconds"],
         "robots": rows,
-        "median_abs_rel_diff_mjx": med,
+        "median_abs_rel_diff": med,
     }
     with open(args.out, "w") as f:
         json.dump(result, f, indent=1)
+    engine = data["engine"]
     print(
-        "\n| robot | reference C (cm/s) | MJX fast (cm/s) | diff | Spearman | C fast (cm/s) "
-        "| diff | good gaits ref / MJX (cm/s) |\n|---|---|---|---|---|---|---|---|"
+        f"\n| robot | reference C (cm/s) | fast, {engine} (cm/s) | diff | Spearman | C fast (cm/s) "
+        f"| diff | Spearman | good gaits ref / fast (cm/s) |\n|---|---|---|---|---|---|---|---|---|"
     )
     for name, r in rows.items():
-        m, c = r["mjx"], r["c_fast"]
+        m, c = r["fast"], r["c_fast"]
         print(
             f"| {name} | {r['reference_mean']:.3f} | {m['mean']:.3f} | {m['rel_diff']:+.1%} "
             f"| {m['spearman']:.2f} | {c['mean']:.3f} | {c['rel_diff']:+.1%} "
-            f"| {r['good_reference_mean']:.2f} / {r['good_mjx_mean']:.2f} |"
+            f"| {c['spearman']:.2f} | {r['good_reference_mean']:.2f} / {r['good_fast_mean']:.2f} |"
         )
-    print(f"\nmedian |relative difference| MJX fast vs reference: {med:.1%}")
+    print(f"\nmedian |relative difference| fast ({engine}) vs reference: {med:.1%}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="phase", required=True)
-    p = sub.add_parser("mjx", help="choose controllers and run them on MJX")
+    p = sub.add_parser("select", help="choose controllers and run them with the fast settings")
+    p.add_argument("--engine", choices=("mjx", "c"), default="mjx")
     p.add_argument("--robots", default=ROBOTS)
     p.add_argument("--candidates", type=int, default=256)
     p.add_argument("--random", type=int, default=20)
@@ -127,9 +141,9 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=60.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True)
-    p.set_defaults(func=run_mjx)
+    p.set_defaults(func=run_select)
     p = sub.add_parser("reference", help="run the same controllers in MuJoCo C")
-    p.add_argument("mjx", help="output of the mjx phase")
+    p.add_argument("selected", help="output of the select phase")
     p.add_argument("--out", required=True)
     p.set_defaults(func=run_reference)
     args = parser.parse_args()

@@ -64,11 +64,11 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 from scipy.optimize import linear_sum_assignment
 
 from lsevo.body import Module, validate
-from lsevo.model import SimConfig, mj_model, mjcf
+from lsevo.model import SimConfig, mj_model, mjcf, mjx
+from lsevo.trial import scatter
 
 Signature = tuple[tuple[str, str, str], ...]
 PartSet = tuple[ET.Element, ...]
@@ -539,11 +539,6 @@ def group(
 
 
 # --- stepping a padded batch with given controls ------------------------------------------
-
-
-def scatter(hinge_index: jax.Array, values: jax.Array, num_actuators: int) -> jax.Array:
-    """One robot's control vector (num_actuators,) from its per-hinge values (max hinges,)."""
-    return jnp.zeros(num_actuators, values.dtype).at[hinge_index].set(values, mode="drop")
 
 
 def simulate(

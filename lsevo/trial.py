@@ -39,6 +39,11 @@ def _slew(setpoint: jax.Array, target: jax.Array, max_delta: float) -> jax.Array
     return setpoint + jnp.clip(target - setpoint, -max_delta, max_delta)
 
 
+def scatter(hinge_index: jax.Array, values: jax.Array, num_actuators: int) -> jax.Array:
+    """A control vector (num_actuators,) from per-hinge values; indices >= nu (padding) drop."""
+    return jnp.zeros(num_actuators, values.dtype).at[hinge_index].set(values, mode="drop")
+
+
 def _check_params(params: jax.Array, net: cpg.Network) -> None:
     if params.ndim != 2 or params.shape[1] != net.num_params:
         raise ValueError(
@@ -63,12 +68,11 @@ def rollout(
     """
     m = cpg.system_matrix(wiring, params)
     max_delta = cfg.speed_limit * cfg.timestep
-    ctrl0 = jnp.zeros(mx.nu, params.dtype)
 
     def physics(carry, _):
         data, setpoint, target = carry
         setpoint = _slew(setpoint, target, max_delta)
-        ctrl = ctrl0.at[hinge_index].set(setpoint, mode="drop")
+        ctrl = scatter(hinge_index, setpoint, mx.nu)
         return (mjx.step(mx, data.replace(ctrl=ctrl)), setpoint, target), None
 
     def period(carry, _):

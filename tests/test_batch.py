@@ -18,6 +18,7 @@ from mujoco import rollout as mj_rollout
 from lsevo import batch, robots
 from lsevo.body import BodyError, Module, parse
 from lsevo.model import SimConfig, mj_model
+from lsevo.trial import scatter
 
 NAMES = robots.names(include_extra=True)
 EXTRA = ["core{front: B}", "core{left: H(90)[H], right: B}"]  # no hinge; a short chain
@@ -112,7 +113,7 @@ def test_hinge_maps_and_masses(union):
         assert (padded.jnt_axis[1 + unused] == 0).all()
         assert (padded.actuator_gainprm[unused] == 0).all()
     np.testing.assert_array_equal(
-        batch.scatter(jnp.array([2, 0, nu]), jnp.array([1.0, 2.0, 3.0]), nu)[:3], [2.0, 0, 1.0]
+        scatter(jnp.array([2, 0, nu]), jnp.array([1.0, 2.0, 3.0]), nu)[:3], [2.0, 0, 1.0]
     )
 
 
