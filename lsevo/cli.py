@@ -299,7 +299,7 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _compilation_cache() -> None:
+def enable_compilation_cache() -> None:
     """Keep compiled rollouts across processes (a resume or a rerun then starts in seconds)."""
     import jax
 
@@ -311,7 +311,7 @@ def _compilation_cache() -> None:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.command in ("run", "evaluate"):
-        _compilation_cache()
+        enable_compilation_cache()
     try:
         args.func(args)
     except UsageError as e:

@@ -151,6 +151,10 @@ class Engine:
             for (learner, d, s), members in keys.items()
         ]
         self.max_ticks = max(g.strategy.max_ticks for g in self.groups)
+        # groups_of[s]: indices of the groups simulated in padded batch s
+        self.groups_of = [
+            [k for k, g in enumerate(self.groups) if g.sim == s] for s in range(len(self.sims))
+        ]
         self._keys = [
             jnp.stack([run_key(cfg.seed, self.runs[i]) for i in g.runs]) for g in self.groups
         ]
@@ -186,18 +190,13 @@ class Engine:
             tick_keys = jax.vmap(lambda k: jax.random.fold_in(k, tick + 1))(keys)
             out.append(jax.vmap(g.strategy.ask)(tick_keys, state))
         xs, masks, states = zip(*out, strict=True)
-        counts = jnp.stack(
-            [
-                sum(m.sum() for g, m in zip(self.groups, masks, strict=True) if g.sim == s)
-                for s in range(len(self.sims))
-            ]
-        )
+        counts = jnp.stack([sum(masks[k].sum() for k in members) for members in self.groups_of])
         return list(xs), list(masks), list(states), counts
 
     def _simulate(self, s: int, lanes: int, xs, masks) -> list[jax.Array]:
         """Fitness (cm/s) of every row of the groups of padded batch s, via `lanes` lanes."""
         sim, cfg = self.sims[s], self.cfg.sim
-        members = [k for k, g in enumerate(self.groups) if g.sim == s]
+        members = self.groups_of[s]
         params = jnp.concatenate(
             [
                 jnp.pad(
@@ -243,7 +242,7 @@ class Engine:
     def _simulate_tell(self, lanes: tuple[int, ...], states, xs, masks):
         fitness: list[Any] = [None] * len(self.groups)
         for s, count in enumerate(lanes):
-            members = [k for k, g in enumerate(self.groups) if g.sim == s]
+            members = self.groups_of[s]
             if count:
                 for k, f in zip(members, self._simulate(s, count, xs, masks), strict=True):
                     fitness[k] = f

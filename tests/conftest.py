@@ -1,13 +1,9 @@
-"""Test-wide settings: float32 JAX on the CPU with a persistent compilation cache."""
+"""Test-wide settings: JAX on the CPU with lsevo's persistent compilation cache."""
 
 import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-import jax  # noqa: E402
+from lsevo.cli import enable_compilation_cache  # noqa: E402
 
-jax.config.update(
-    "jax_compilation_cache_dir",
-    os.environ.get("LSEVO_JAX_CACHE", os.path.expanduser("~/.cache/lsevo/jax")),
-)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+enable_compilation_cache()

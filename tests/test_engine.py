@@ -26,6 +26,16 @@ seed = 3
 """
 
 
+# A valid [experiment] section that the config tests vary.
+MINIMAL = {
+    "learners": ["revde"],
+    "robots": ["spider"],
+    "repetitions": 1,
+    "budget": 60,
+    "trial_seconds": 1.0,
+}
+
+
 def _lsevo(*args, env=None, **kw):
     return subprocess.Popen(
         [sys.executable, "-m", "lsevo.cli", *args],
@@ -154,15 +164,7 @@ def test_a_directory_made_with_another_config_is_refused(tiny, uninterrupted, tm
     ],
 )
 def test_config_errors_name_the_key(change, message):
-    base = {
-        "experiment": {
-            "learners": ["revde"],
-            "robots": ["spider"],
-            "repetitions": 1,
-            "budget": 60,
-            "trial_seconds": 1.0,
-        }
-    }
+    base = {"experiment": dict(MINIMAL)}
     for section, values in change.items():
         base.setdefault(section, {}).update(values)
     with pytest.raises(config.ConfigError) as e:
@@ -183,16 +185,7 @@ def test_shipped_configs_are_valid():
 
 
 def test_engine_settings_reach_the_config():
-    data = {
-        "experiment": {
-            "learners": ["revde"],
-            "robots": ["spider"],
-            "repetitions": 1,
-            "budget": 60,
-            "trial_seconds": 1.0,
-        },
-        "engine": {"lane_growth": 8, "checkpoint_every": 3},
-    }
+    data = {"experiment": dict(MINIMAL), "engine": {"lane_growth": 8, "checkpoint_every": 3}}
     cfg = config.from_dict(data)
     assert (cfg.lane_growth, cfg.checkpoint_every) == (8, 3)
     assert cfg.to_dict()["engine"] == {"lane_growth": 8, "checkpoint_every": 3}
