@@ -76,14 +76,6 @@ def _controls(
     return out
 
 
-def _pad(controls: list[np.ndarray], width: int) -> np.ndarray:
-    """Stack robots' set-points, zero-padded to `width` hinges: (robots, trials, steps, width)."""
-    padded = np.zeros((len(controls), *controls[0].shape[:2], width), controls[0].dtype)
-    for r, u in enumerate(controls):
-        padded[r, :, :, : u.shape[-1]] = u
-    return padded
-
-
 def _tracks(qpos: np.ndarray, index: np.ndarray) -> np.ndarray:
     """Core position and joint angles (in hinge order) per period, (..., periods, 3 + n)."""
     return np.concatenate([qpos[..., :3], qpos[..., 7 + index]], axis=-1)
@@ -148,7 +140,7 @@ def run_grouping(names: list[str], controls: list, cfg: SimConfig, max_waste: fl
     tracks, rows = {}, []
     for members in batch.group(bodies, cfg, max_waste):
         padded = batch.compile([bodies[i] for i in members], cfg)
-        u = _pad([controls[i] for i in members], padded.max_hinges)
+        u = batch.pad_hinges([controls[i] for i in members], padded.max_hinges)
         executable, args, compile_s = _compiled(padded, u, cfg.substeps)
         qpos, run_s = _run(executable, args)
         for k, i in enumerate(members):

@@ -405,7 +405,7 @@ def _stack(trees: Sequence) -> object:
 
 def _stack_models(models: Sequence[mujoco.MjModel]) -> mjx.Model:
     """One mjx.Model, leading axis = robot, of models that share their structure."""
-    first = mjx.put_model(models[0])
+    first = mjx.put_model(models[0], device=jax.local_devices()[0])  # this process's own
     _check_structure(first, models)
     return _stack([_put(first, model) for model in models])
 
@@ -453,7 +453,7 @@ def _batch(
 ) -> PaddedBatch:
     """A PaddedBatch of these models, with the stacked mjx.Model and reset states."""
     mjx_model = _stack_models(models)
-    data0 = jax.vmap(mjx.make_data)(mjx_model)
+    data0 = jax.vmap(partial(mjx.make_data, device=jax.local_devices()[0]))(mjx_model)
     return PaddedBatch(
         tuple(bodies),
         cfg,
@@ -560,6 +560,15 @@ def simulate(
 
     blocks = controls[: len(controls) // every * every].reshape(-1, every, controls.shape[-1])
     return jax.lax.scan(block, data0, blocks)[1]
+
+
+def pad_hinges(controls: Sequence[np.ndarray], width: int) -> np.ndarray:
+    """Robots' set-points (trials, steps, own hinges) stacked, zero-padded to `width` hinges:
+    (robots, trials, steps, width), the `controls` of `make_simulate`."""
+    padded = np.zeros((len(controls), *controls[0].shape[:2], width), controls[0].dtype)
+    for r, u in enumerate(controls):
+        padded[r, :, :, : u.shape[-1]] = u
+    return padded
 
 
 def make_simulate(every: int = 1) -> Callable[..., jax.Array]:

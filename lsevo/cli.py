@@ -166,14 +166,39 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     print(f"{line} ({wall:.1f} s wall, compilation included)")
 
 
+def start_distributed(args: argparse.Namespace) -> None:
+    """Join a jax.distributed job (one process per host) before anything uses a device.
+
+    Without --coordinator etc. JAX detects the cluster (Slurm, Open MPI, Kubernetes, ...).
+    """
+    import jax
+
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU-only jobs
+    given = {
+        "coordinator_address": args.coordinator,
+        "num_processes": args.num_processes,
+        "process_id": args.process_id,
+    }
+    try:
+        jax.distributed.initialize(**{k: v for k, v in given.items() if v is not None})
+    except (RuntimeError, ValueError) as e:
+        raise UsageError(f"--distributed: cannot join the job: {e}") from e
+
+
 def cmd_run(args: argparse.Namespace) -> None:
     from lsevo import config, experiment
 
+    if args.distributed:
+        start_distributed(args)
     try:
         cfg = config.load(args.config)
         done = experiment.run(cfg, args.out, show_progress=not args.quiet)
     except (config.ConfigError, experiment.ExperimentError) as e:
         raise UsageError(str(e)) from e
+    import jax
+
+    if jax.process_index() != 0:
+        return
     state = "interrupted; rerun the same command to resume" if done.interrupted else "done"
     print(
         f"{args.out}: {state}: {done.finished_runs}/{done.total_runs} runs finished, "
@@ -240,6 +265,81 @@ def cmd_render(args: argparse.Namespace) -> None:
     )
 
 
+def read_population(sources: list[str]) -> list[tuple[str, bodies.Module]]:
+    """(label, body) of population files (one compact-notation body per line) and evolution
+    results directories (their latest population), in the order given."""
+    from lsevo import suite
+
+    found = []
+    for source in sources:
+        path = Path(source)
+        try:
+            if path.is_dir():
+                from lsevo import evolve  # imports JAX: only for directories
+
+                found += evolve.population(path)
+            elif path.is_file():
+                found += suite.read_bodies(path)
+            else:
+                raise UsageError(f"{source}: no such population file or results directory")
+        except (ValueError, OSError) as e:  # ExperimentError is a ValueError
+            raise UsageError(str(e)) from e
+    return found
+
+
+def cmd_suite_select(args: argparse.Namespace) -> None:
+    from lsevo import suite
+
+    fixed = [_resolve(spec) for spec in args.fixed]
+    seen = {bodies.format(body) for _, body in fixed}
+    candidates = []
+    population = read_population(args.population)
+    for label, body in population:
+        if bodies.format(body) not in seen:
+            seen.add(bodies.format(body))
+            candidates.append((label, body))
+    every = fixed + candidates
+    points = suite.trait_points([body for _, body in every])
+    scaled = suite.normalise(points)
+    try:
+        chosen = suite.select(scaled, args.n, range(len(fixed)))
+    except ValueError as e:
+        raise UsageError(f"{e.args[0]} (duplicates and --with bodies do not count)") from e
+    distances = np.linalg.norm(scaled[:, None] - scaled[None], axis=-1)
+    rows = [
+        {
+            "label": every[i][0],
+            "body": bodies.format(every[i][1]),
+            "fixed": i < len(fixed),
+            "traits": dict(zip(suite.TRAITS, points[i].tolist(), strict=True)),
+        }
+        for i in chosen
+    ]
+    result = {
+        "traits": list(suite.TRAITS),
+        "population": len(population),
+        "candidates": len(candidates),
+        "min_distance": suite.spread(distances, chosen),
+        "selected": rows,
+    }
+    if args.out:
+        lines = [f"{row['body']}  # {row['label']}" for row in rows]
+        Path(args.out).write_text("\n".join(lines) + "\n")
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return
+    head = " ".join(f"{name[:6]:>6}" for name in suite.TRAITS)
+    print(f"{'#':>3} {head}  body (label)")
+    for k, row in enumerate(rows):
+        values = " ".join(f"{v:6.2f}" for v in row["traits"].values())
+        mark = " fixed" if row["fixed"] else ""
+        print(f"{k:>3} {values}  {row['body']} ({row['label']}{mark})")
+    print(
+        f"{len(rows)} bodies from {len(candidates)} distinct candidates; smallest pairwise "
+        f"distance {result['min_distance']:.3f} in the min-max scaled 7-D trait space"
+    )
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="lsevo", description="Lifetime learning for modular robots.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -271,6 +371,13 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("config", help="experiment TOML, e.g. experiments/quick.toml")
     run.add_argument("--out", required=True, metavar="DIR", help="results directory")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    dist = run.add_argument_group("several hosts (docs/scaling.md)")
+    dist.add_argument(
+        "--distributed", action="store_true", help="one process per host, jax.distributed"
+    )
+    dist.add_argument("--coordinator", metavar="HOST:PORT", help="process 0's address")
+    dist.add_argument("--num-processes", type=int, metavar="N")
+    dist.add_argument("--process-id", type=int, metavar="I")
     run.set_defaults(func=cmd_run)
     ren = sub.add_parser("render", help="film the best controller found for a robot (GIF/MP4)")
     ren.add_argument("dir", help="results directory")
@@ -296,6 +403,33 @@ def parser() -> argparse.ArgumentParser:
         help="the landscape's two traits (default joints,symmetry)",
     )
     rep.set_defaults(func=cmd_report)
+    sui = sub.add_parser("suite", help="build a test suite of your own (the paper's method)")
+    sui_sub = sui.add_subparsers(dest="suite_command", required=True)
+    sel = sui_sub.add_parser(
+        "select",
+        help="choose N bodies of a population spread out in the 7-D trait space",
+        description="Choose N bodies of a population that maximise their smallest pairwise "
+        "distance in the paper's 7-D trait space (lsevo/suite.py).",
+    )
+    sel.add_argument(
+        "population",
+        nargs="+",
+        metavar="POPULATION",
+        help="a text file with one compact-notation body per line ('#' comments), or an "
+        "evolution results directory (its latest population)",
+    )
+    sel.add_argument("--n", type=int, required=True, help="how many bodies to choose")
+    sel.add_argument(
+        "--with",
+        dest="fixed",
+        action="append",
+        default=[],
+        metavar="BODY",
+        help="a body the suite starts with (suite name, notation or robot file); repeatable",
+    )
+    sel.add_argument("--out", metavar="FILE", help="also write the chosen bodies, one per line")
+    sel.add_argument("--json", action="store_true")
+    sel.set_defaults(func=cmd_suite_select)
     return p
 
 

@@ -20,6 +20,8 @@
     [engine]                          # optional
     checkpoint_every = 1              # ticks between checkpoints (1: lose at most one tick)
     lane_growth = 2                   # lane counts are 8 * lane_growth^k: larger, fewer compiles
+    max_waste = 2.0                   # padding a batch may waste (lsevo.batch.group); inf or
+                                      # "inf": every robot in one padded batch
 
 Every mistake is a ConfigError that names the file and the key.
 """
@@ -56,6 +58,7 @@ class ExperimentConfig:
     neighbours: str = "within2"
     checkpoint_every: int = 1
     lane_growth: int = 2
+    max_waste: float = 2.0
 
     @property
     def sim(self) -> SimConfig:
@@ -77,8 +80,17 @@ class ExperimentConfig:
             "learners": self.learner_overrides,
             "simulation": self.simulation,
             "controller": {"neighbours": self.neighbours},
-            "engine": {"checkpoint_every": self.checkpoint_every, "lane_growth": self.lane_growth},
+            "engine": {
+                "checkpoint_every": self.checkpoint_every,
+                "lane_growth": self.lane_growth,
+                "max_waste": waste_to_data(self.max_waste),
+            },
         }
+
+
+def waste_to_data(max_waste: float) -> float | str:
+    """engine.max_waste as plain data for JSON manifests, which have no infinity: "inf"."""
+    return "inf" if max_waste == float("inf") else max_waste
 
 
 _SECTIONS = {"experiment", "learners", "simulation", "controller", "engine"}
@@ -156,11 +168,17 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     if set(controller) - {"neighbours"} or controller.get("neighbours", "within2") not in cpg.RULES:
         raise ConfigError(f"{where}: [controller] takes only neighbours = one of {cpg.RULES}")
     engine = data.get("engine", {})
-    if set(engine) - {"checkpoint_every", "lane_growth"}:
-        raise ConfigError(f"{where}: [engine] takes only checkpoint_every and lane_growth")
+    if set(engine) - {"checkpoint_every", "lane_growth", "max_waste"}:
+        raise ConfigError(
+            f"{where}: [engine] takes only checkpoint_every, lane_growth and max_waste"
+        )
     growth = _positive_int(f"{where}: engine.lane_growth", engine.get("lane_growth", 2))
     if growth < 2:
         raise ConfigError(f"{where}: engine.lane_growth must be at least 2")
+    max_waste = engine.get("max_waste", 2.0)
+    max_waste = float("inf") if max_waste == "inf" else max_waste  # JSON has no infinity
+    if not isinstance(max_waste, int | float) or isinstance(max_waste, bool) or not max_waste >= 0:
+        raise ConfigError(f"{where}: engine.max_waste must be a number >= 0 or inf (one batch)")
     cfg = ExperimentConfig(
         learners=names,
         robots=_robots(f"{where}: experiment.robots", exp["robots"]),
@@ -175,6 +193,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
             f"{where}: engine.checkpoint_every", engine.get("checkpoint_every", 1)
         ),
         lane_growth=growth,
+        max_waste=float(max_waste),
     )
     _check_buildable(cfg, where)
     return cfg

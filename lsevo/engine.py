@@ -13,13 +13,16 @@ learner states are stacked and vmapped. One tick:
 
 The host only loops over ticks, stores the evaluations, checkpoints the learner states and
 shows progress. Run states live on a 1-D device mesh ("runs" axis) when several devices are
-visible; results do not depend on the number of devices.
+visible; results do not depend on the number of devices. Under `jax.distributed` (one process
+per host) the mesh spans every host's devices and every process runs the same ticks; host
+copies (`to_host`) gather the shards of all processes.
 """
 
 from __future__ import annotations
 
+import itertools
 import zlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -27,11 +30,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
+from jax._src import distributed as jax_distributed  # the coordination client (barriers)
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from lsevo import batch as padded
 from lsevo import cpg, learners, robots
+from lsevo.body import Module
 from lsevo.config import ExperimentConfig
 from lsevo.learners import Strategy
 from lsevo.trial import num_periods, rollout
@@ -77,10 +83,10 @@ def _stack(trees: Sequence[Any]) -> Any:
     return jax.tree.map(lambda *leaves: jnp.stack(leaves), *trees)
 
 
-def _sim_batches(cfg: ExperimentConfig) -> list[SimBatch]:
-    bodies = [robots.resolve(name)[1] for name in cfg.robots]
+def _sim_batches(cfg: ExperimentConfig, bodies: Sequence[Module]) -> list[SimBatch]:
+    """The padded batches of the bodies of cfg.robots (in that order)."""
     sims = []
-    for members in padded.group(bodies, cfg.sim):
+    for members in padded.group(bodies, cfg.sim, cfg.max_waste):
         nets = [cpg.network(bodies[i], cfg.neighbours) for i in members]
         max_hinges = max(n.num_hinges for n in nets)
         max_pairs = max(len(n.pairs) for n in nets)
@@ -104,6 +110,70 @@ def _where_asked(asked: jax.Array, told: Any, state: Any) -> Any:
     )
 
 
+def is_key(x: Any) -> bool:
+    """Whether x is an array of typed PRNG keys."""
+    return hasattr(x, "dtype") and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+_BARRIER_TIMEOUT_MS = 3_600_000  # an hour: a slow host's compile must not fail the others
+_barriers = itertools.count()
+
+
+def _barrier() -> None:
+    """Wait until every process of a jax.distributed job is here (no-op for one process).
+
+    CPU collectives (Gloo) give up after 30 s, so processes meet here before they start a
+    collective; the coordination service's barrier waits as long as a compile may take.
+    """
+    if jax.process_count() > 1:
+        client = jax_distributed.global_state.client
+        client.wait_at_barrier(f"lsevo-{next(_barriers)}", _BARRIER_TIMEOUT_MS)
+
+
+def _synced(fn: Any, *args: Any) -> Any:
+    """Call the jitted `fn`; across processes, compile first and meet at a barrier, so that
+    no process waits inside the program's collectives while another one compiles."""
+    if jax.process_count() == 1:
+        return fn(*args)
+    compiled = fn.lower(*args).compile()
+    _barrier()
+    return compiled(*args)
+
+
+def to_host(tree: Any) -> Any:
+    """A numpy copy of a pytree of arrays (PRNG keys as their key data), gathered from every
+    process where the arrays span several (jax.distributed)."""
+    _barrier()
+
+    def leaf(x: Any) -> np.ndarray:
+        x = jax.random.key_data(x) if is_key(x) else x
+        if isinstance(x, jax.Array) and not x.is_fully_addressable:
+            x = multihost_utils.process_allgather(x, tiled=True)
+        return np.asarray(x)
+
+    return jax.tree.map(leaf, tree)
+
+
+def any_process(flag: bool) -> bool:
+    """Whether `flag` is set on any process of a jax.distributed job (itself for one)."""
+    if jax.process_count() == 1:
+        return flag
+    _barrier()
+    return bool(np.any(multihost_utils.process_allgather(np.array(flag))))
+
+
+def _put(x: Any, sharding: NamedSharding) -> jax.Array:
+    """x on the devices of `sharding`. Across processes, each one (all holding the same x)
+    fills its own devices' shards from its host copy: no collective, so no waiting."""
+    if is_key(x):
+        data = _put(jax.random.key_data(x), sharding)
+        return jax.random.wrap_key_data(data, impl=jax.random.key_impl(x))
+    if jax.process_count() == 1:
+        return jax.device_put(x, sharding)
+    host = np.asarray(x)
+    return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+
 def lane_count(requests: int, growth: int = 2) -> int:
     """Lanes for a number of requests: the smallest 8 * growth^k that holds them, 0 for none.
 
@@ -119,9 +189,21 @@ def lane_count(requests: int, growth: int = 2) -> int:
 class Engine:
     """The static plan of an experiment and its jitted tick functions."""
 
-    def __init__(self, cfg: ExperimentConfig):
+    def __init__(
+        self,
+        cfg: ExperimentConfig,
+        bodies: Mapping[str, Module] | None = None,
+        run_keys: Sequence[jax.Array] | None = None,
+    ):
+        """The plan of `cfg`. Optional: `bodies`, the bodies of robot names in cfg.robots
+        (others are `robots.resolve`d); `run_keys`, one PRNG key per run in `runs` order
+        (default `run_key(cfg.seed, run)`)."""
         self.cfg = cfg
-        self.sims = _sim_batches(cfg)
+        given = bodies or {}
+        body_of = {
+            name: given[name] if name in given else robots.resolve(name)[1] for name in cfg.robots
+        }
+        self.sims = _sim_batches(cfg, [body_of[name] for name in cfg.robots])
         self.periods = num_periods(cfg.trial_seconds, cfg.sim)
         self.runs = [
             RunId(learner, robot, rep)
@@ -132,10 +214,7 @@ class Engine:
         where = {
             name: (s, r) for s, sim in enumerate(self.sims) for r, name in enumerate(sim.robots)
         }
-        dims = {
-            name: cpg.network(robots.resolve(name)[1], cfg.neighbours).num_params
-            for name in cfg.robots
-        }
+        dims = {name: cpg.network(body_of[name], cfg.neighbours).num_params for name in cfg.robots}
         keys: dict[tuple[str, int, int], list[int]] = {}
         for i, run in enumerate(self.runs):
             keys.setdefault((run.learner, dims[run.robot], where[run.robot][0]), []).append(i)
@@ -155,11 +234,13 @@ class Engine:
         self.groups_of = [
             [k for k, g in enumerate(self.groups) if g.sim == s] for s in range(len(self.sims))
         ]
-        self._keys = [
-            jnp.stack([run_key(cfg.seed, self.runs[i]) for i in g.runs]) for g in self.groups
-        ]
+        if run_keys is None:
+            run_keys = [run_key(cfg.seed, run) for run in self.runs]
+        if len(run_keys) != len(self.runs):
+            raise ValueError(f"got {len(run_keys)} keys for {len(self.runs)} runs")
+        self._keys = [jnp.stack([run_keys[i] for i in g.runs]) for g in self.groups]
         self.mesh = Mesh(np.array(jax.devices()), ("runs",))
-        self._ask = jax.jit(self._ask_all)
+        self.ask = jax.jit(self._ask_all)
         self._tell = {}
 
     def _sharding(self, size: int) -> NamedSharding:
@@ -168,23 +249,34 @@ class Engine:
 
     def place(self, states: list[Any]) -> list[Any]:
         """Put each group's stacked states on the device mesh (run axis sharded)."""
+        shardings = [self._sharding(len(g.runs)) for g in self.groups]
         return [
-            jax.device_put(s, self._sharding(len(g.runs)))
-            for g, s in zip(self.groups, states, strict=True)
+            jax.tree.map(lambda x, sh=sh: _put(x, sh), s)
+            for sh, s in zip(shardings, states, strict=True)
         ]
 
     # --- the tick ---------------------------------------------------------------------
 
-    def init(self) -> list[Any]:
-        """Every group's stacked learner states."""
-        return self.place(
-            [
-                jax.vmap(g.strategy.init)(jax.vmap(lambda k: jax.random.fold_in(k, 0))(keys))
-                for g, keys in zip(self.groups, self._keys, strict=True)
-            ]
-        )
+    def init(self, x0: Sequence[Any] | None = None) -> list[Any]:
+        """Every group's stacked learner states; `x0[i]` (a point of [0, 1]^d, or None for
+        none) seeds run i's learner (see "initial point" in lsevo.learners.base)."""
+        points = [None] * len(self.runs) if x0 is None else list(x0)
+        if len(points) != len(self.runs):
+            raise ValueError(f"got {len(points)} initial points for {len(self.runs)} runs")
+        states = []
+        for g, keys in zip(self.groups, self._keys, strict=True):
+            rows = jnp.stack(
+                [
+                    jnp.full(g.num_dims, jnp.nan) if points[i] is None else jnp.asarray(points[i])
+                    for i in g.runs
+                ]
+            )
+            init_keys = jax.vmap(lambda k: jax.random.fold_in(k, 0))(keys)
+            states.append(jax.vmap(g.strategy.init)(init_keys, rows))
+        return self.place(states)
 
     def _ask_all(self, states: list[Any], tick: jax.Array):
+        """Every group asks: (xs, masks, states, requests per padded batch); jitted as `ask`."""
         out = []
         for g, keys, state in zip(self.groups, self._keys, states, strict=True):
             tick_keys = jax.vmap(lambda k: jax.random.fold_in(k, tick + 1))(keys)
@@ -249,23 +341,26 @@ class Engine:
             else:
                 for k in members:
                     fitness[k] = jnp.full(masks[k].shape, jnp.nan)
-        new_states = [
+        return self.tell(states, xs, masks, fitness), fitness
+
+    def tell(self, states: list[Any], xs, masks, fitness) -> list[Any]:
+        """Every run that asked tells its learner the fitness of its rows."""
+        return [
             _where_asked(mask.any(axis=1), jax.vmap(g.strategy.tell)(state, x, f), state)
             for g, state, x, mask, f in zip(self.groups, states, xs, masks, fitness, strict=True)
         ]
-        return new_states, fitness
 
     def tick(self, states: list[Any], tick: int):
         """One ask / simulate / tell round: (states, rows of this tick as a DataFrame)."""
-        used = [np.asarray(s.progress.used) for s in states]
-        xs, masks, asked_states, counts = self._ask(states, jnp.int32(tick))
-        lanes = tuple(lane_count(int(c), self.cfg.lane_growth) for c in np.asarray(counts))
+        used = to_host([s.progress.used for s in states])
+        xs, masks, asked_states, counts = _synced(self.ask, states, jnp.int32(tick))
+        lanes = tuple(lane_count(int(c), self.cfg.lane_growth) for c in to_host(counts))
         if lanes not in self._tell:
             self._tell[lanes] = jax.jit(
                 lambda st, x, m, la=lanes: self._simulate_tell(la, st, x, m)
             )
-        states, fitness = self._tell[lanes](asked_states, xs, masks)
-        rows = self._rows(used, xs, masks, fitness)
+        states, fitness = _synced(self._tell[lanes], asked_states, xs, masks)
+        rows = self._rows(used, *to_host((xs, masks, fitness)))
         return states, rows, lanes
 
     def _rows(self, used, xs, masks, fitness) -> pd.DataFrame:
@@ -294,8 +389,9 @@ class Engine:
 
     def evaluations(self, states: list[Any]) -> int:
         """Evaluations told so far, over all runs."""
-        return int(sum(np.sum(np.asarray(s.progress.used)) for s in states))
+        return int(sum(np.sum(u) for u in to_host([s.progress.used for s in states])))
 
     def finished(self, states: list[Any]) -> int:
         """Runs that have spent their budget."""
-        return int(sum(np.sum(np.asarray(s.progress.used) >= self.cfg.budget) for s in states))
+        used = to_host([s.progress.used for s in states])
+        return int(sum(np.sum(u >= self.cfg.budget) for u in used))

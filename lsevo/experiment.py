@@ -20,23 +20,33 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple, Protocol
 
 import jax
 import numpy as np
 
 from lsevo import results
 from lsevo.config import ExperimentConfig
-from lsevo.engine import Engine
+from lsevo.engine import Engine, any_process, is_key, to_host
 
 CHECKPOINT = "checkpoint.json"
 
 
 class ExperimentError(ValueError):
     """A results directory that cannot take this experiment (made by another config, damaged)."""
+
+
+class TickStat(NamedTuple):
+    """One tick as it ran: lanes per padded batch, evaluations stored, wall seconds."""
+
+    tick: int
+    lanes: tuple[int, ...]
+    evaluations: int
+    seconds: float
 
 
 @dataclass(frozen=True)
@@ -48,6 +58,7 @@ class Summary:
     interrupted: bool
     wall_s: float
     lane_utilisation: float
+    tick_log: tuple[TickStat, ...] = ()  # the ticks this call ran
 
 
 def _git_commit() -> str | None:
@@ -75,7 +86,14 @@ def _versions() -> dict[str, str]:
     return found
 
 
-def _manifest(cfg: ExperimentConfig) -> dict[str, Any]:
+class Configured(Protocol):
+    """A configuration that gives back its TOML structure (ExperimentConfig, EvolveConfig)."""
+
+    def to_dict(self) -> dict[str, Any]: ...
+
+
+def manifest(cfg: Configured) -> dict[str, Any]:
+    """A results directory's manifest: the config and where and with what it ran."""
     return {
         "config": cfg.to_dict(),
         "versions": _versions(),
@@ -86,8 +104,10 @@ def _manifest(cfg: ExperimentConfig) -> dict[str, Any]:
     }
 
 
-def _open(cfg: ExperimentConfig, out: Path) -> None:
-    """Create DIR with its manifest, or check that an existing DIR holds this experiment."""
+def open_directory(
+    cfg: Configured, out: Path, write: Callable[[Path, dict], Any] = results.write_manifest
+) -> None:
+    """Create DIR with its manifest (by `write`), or check that an existing DIR holds `cfg`."""
     if (out / results.MANIFEST).exists():
         try:
             old = json.loads((out / results.MANIFEST).read_text())["config"]
@@ -108,15 +128,16 @@ def _open(cfg: ExperimentConfig, out: Path) -> None:
         return
     if out.exists() and any(out.iterdir()):
         raise ExperimentError(f"{out} exists, is not empty and has no {results.MANIFEST}")
-    results.write_manifest(out, _manifest(cfg))
+    write(out, manifest(cfg))
 
 
 def _save_state(out: Path, tick: int, states: list[Any], parts: list[str]) -> None:
-    leaves = jax.tree.leaves(states)
-    arrays = {
-        f"leaf{i}": np.asarray(jax.random.key_data(x) if _is_key(x) else x)
-        for i, x in enumerate(leaves)
-    }
+    """Checkpoint: the learner states after `tick` (from every process), then the commit
+    point; written by the first process only."""
+    leaves = jax.tree.leaves(to_host(states))
+    if jax.process_index() != 0:
+        return
+    arrays = {f"leaf{i}": x for i, x in enumerate(leaves)}
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
     name = f"state-{tick:06d}.npz"
@@ -128,15 +149,12 @@ def _save_state(out: Path, tick: int, states: list[Any], parts: list[str]) -> No
             old.unlink()
 
 
-def _is_key(x: Any) -> bool:
-    return hasattr(x, "dtype") and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
-
-
-def _restore(out: Path, template: list[Any]) -> tuple[int, list[Any], list[str]]:
-    """(next tick, states, parts) from the checkpoint; (0, template, []) when there is none."""
+def _restore(out: Path, template: list[Any], tidy: bool) -> tuple[int, list[Any], list[str]]:
+    """(next tick, states, parts) from the checkpoint; (0, template, []) when there is none.
+    With `tidy`, parts the checkpoint does not cover (a tick in flight at a crash) are deleted."""
     path = out / CHECKPOINT
     if not path.exists():
-        for part in results.parts(out):  # parts of a first tick that never got checkpointed
+        for part in results.parts(out) if tidy else ():  # a first tick never checkpointed
             part.unlink()
         return 0, template, []
     try:
@@ -150,12 +168,12 @@ def _restore(out: Path, template: list[Any]) -> tuple[int, list[Any], list[str]]
         raise ExperimentError(f"{path}: checkpoint does not fit this experiment's learners")
     restored = [
         jax.random.wrap_key_data(a, impl=jax.random.key_impl(t))
-        if _is_key(t)
+        if is_key(t)
         else np.asarray(a, dtype=t.dtype)
         for a, t in zip(arrays, leaves, strict=True)
     ]
     keep = set(check["parts"])
-    for part in results.parts(out):
+    for part in results.parts(out) if tidy else ():
         if part.name not in keep:
             part.unlink()
     return check["tick"] + 1, jax.tree.unflatten(treedef, restored), list(check["parts"])
@@ -166,6 +184,12 @@ class _Stop:
 
     def __init__(self) -> None:
         self.requested = False
+
+    def agreed(self) -> bool:
+        """Whether to stop now: under jax.distributed, as soon as any process was asked to,
+        so that every process leaves the loop after the same tick."""
+        self.requested = any_process(self.requested)
+        return self.requested
 
     def __call__(self, signum, frame) -> None:
         if self.requested:
@@ -188,34 +212,45 @@ def _progress(
 
 
 def run(cfg: ExperimentConfig, out: str | Path, show_progress: bool = True) -> Summary:
-    """Start or resume the experiment `cfg` in `out`."""
-    out = Path(out)
-    _open(cfg, out)
+    """Start or resume the experiment `cfg` in `out`.
+
+    Under jax.distributed every process calls this with the same arguments (`out` on a shared
+    file system); the first process writes the directory, all of them compute.
+    """
+    out, first = Path(out), jax.process_index() == 0
+    show_progress &= first
+    if first:
+        open_directory(cfg, out)
     engine = Engine(cfg)
-    tick, states, parts = _restore(out, engine.init())
+    tick, states, parts = _restore(out, engine.init(), tidy=first)
     states = engine.place(states)
     done = engine.evaluations(states)
     stop = _Stop()
     previous = signal.signal(signal.SIGINT, stop)
-    t0, evals, lanes_used, saved = time.perf_counter(), 0, 0, tick - 1
+    t0, evals, lanes_used, saved, log = time.perf_counter(), 0, 0, tick - 1, []
+    finished = engine.finished(states)  # every process computes it: a collective
     try:
-        while engine.finished(states) < len(engine.runs) and tick < engine.max_ticks:
+        while finished < len(engine.runs) and tick < engine.max_ticks:
+            started = time.perf_counter()
             states, rows, lanes = engine.tick(states, tick)
             if len(rows):
                 name = f"tick-{tick:06d}.parquet"
-                results.write_evaluations(out, rows, name)
+                if first:
+                    results.write_evaluations(out, rows, name)
                 parts.append(name)
             evals, lanes_used = evals + len(rows), lanes_used + sum(lanes)
-            if (tick + 1) % cfg.checkpoint_every == 0 or stop.requested:
+            if (tick + 1) % cfg.checkpoint_every == 0 or stop.agreed():
                 _save_state(out, tick, states, parts)
                 saved = tick
+            log.append(TickStat(tick, lanes, len(rows), time.perf_counter() - started))
+            finished = engine.finished(states)
             if show_progress:
                 wall = time.perf_counter() - t0
                 rate = evals / wall if wall else 0.0
                 line = _progress(
                     engine,
                     done + evals,
-                    engine.finished(states),
+                    finished,
                     rate,
                     rate * cfg.trial_seconds,
                     evals / max(lanes_used, 1),
@@ -229,7 +264,7 @@ def run(cfg: ExperimentConfig, out: str | Path, show_progress: bool = True) -> S
                 if not sys.stderr.isatty():
                     print(file=sys.stderr)
             tick += 1
-            if stop.requested:
+            if stop.agreed():
                 break
         if saved < tick - 1:
             _save_state(out, tick - 1, states, parts)
@@ -239,10 +274,11 @@ def run(cfg: ExperimentConfig, out: str | Path, show_progress: bool = True) -> S
             print(file=sys.stderr)
     return Summary(
         ticks=tick,
-        finished_runs=engine.finished(states),
+        finished_runs=finished,
         total_runs=len(engine.runs),
         evaluations=done + evals,
         interrupted=stop.requested,
         wall_s=time.perf_counter() - t0,
         lane_utilisation=evals / max(lanes_used, 1),
+        tick_log=tuple(log),
     )

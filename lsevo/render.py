@@ -264,19 +264,26 @@ def robot_image(
     return image
 
 
-def suite_figure(names: Sequence[str], path: str | os.PathLike, columns: int = 5) -> Path:
-    """A grid of the named bundled robots' images, each titled with its name, as PNG."""
-    rows = math.ceil(len(names) / columns)
+def bodies_figure(
+    bodies: Sequence[Module], titles: Sequence[str], path: str | os.PathLike, columns: int = 5
+) -> Path:
+    """A grid of the bodies' images, each with its title, as PNG."""
+    rows = math.ceil(len(bodies) / columns)
     figure = Figure(figsize=(2.6 * columns, 2.2 * rows), layout="constrained")
     FigureCanvasAgg(figure)
     axes = figure.subplots(rows, columns, squeeze=False).ravel()
-    for ax, name in zip(axes, names, strict=False):
-        ax.imshow(robot_image(robots.load(name), size=(400, 300)))
-        ax.set_title(name, fontsize=11)
+    for ax, body, title in zip(axes, bodies, titles, strict=False):
+        ax.imshow(robot_image(body, size=(400, 300)))
+        ax.set_title(title, fontsize=11)
     for ax in axes:
         ax.set_axis_off()
     figure.savefig(path, dpi=120)
     return Path(path)
+
+
+def suite_figure(names: Sequence[str], path: str | os.PathLike, columns: int = 5) -> Path:
+    """A grid of the named bundled robots' images, each titled with its name, as PNG."""
+    return bodies_figure([robots.load(name) for name in names], names, path, columns)
 
 
 # --- gait videos ---------------------------------------------------------------------------

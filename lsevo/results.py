@@ -6,8 +6,12 @@ per evaluation with the columns of `COLUMNS` (``pandas.read_parquet(DIR / "evalu
 reads them all). Writers replace files atomically: they write a temporary file whose name
 starts with a dot (which Parquet dataset readers skip) in the same folder, then rename it.
 
-An experiment may be split over several directories (e.g. one per share of the robots): their
-configurations must agree except for the robot list, and no evaluation may appear twice.
+An experiment may be split over several directories (e.g. one per share of the robots, or one
+per learner: the CPG learners' engine run and a PPO run): their configurations must agree
+except for the robot and learner lists, a learner's own settings (``config.learners.NAME``)
+only between directories that both run it, and a section that only one directory's
+configuration has (the engine's ``controller`` and ``engine``) is that directory's own; no
+evaluation may appear twice.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ EVALUATIONS = "evaluations"
 SUFFIX = ".parquet"
 ABSENT = "(absent)"
 KEY = ["learner", "robot", "repetition", "evaluation"]
+UNIONS = ("config.experiment.robots", "config.experiment.learners")  # merged, not compared
 # column -> (dtype check, what it must be)
 COLUMNS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "learner": (types.is_string_dtype, "strings"),
@@ -203,11 +208,27 @@ def _flatten(value: Any, prefix: str) -> dict[str, Any]:
     return flat
 
 
+def _shared(manifest: dict, other: dict) -> dict[str, Any]:
+    """The config entries of `manifest` that `other` must match (module docstring)."""
+    config, sections = manifest["config"], manifest["config"].keys() & other["config"].keys()
+    both = set(experiment(manifest)["learners"]) & set(experiment(other)["learners"])
+    entries = {
+        key: value
+        for section in sections
+        for key, value in _flatten(config[section], f"config.{section}").items()
+    }
+    return {
+        key: value
+        for key, value in entries.items()
+        if key not in UNIONS
+        and not (key.startswith("config.learners.") and key.split(".")[2] not in both)
+    }
+
+
 def _differences(first: Path, manifest: dict, other: Path, other_manifest: dict) -> list[str]:
-    """The config entries (robot list apart) in which two manifests differ, in words."""
-    left = _flatten(manifest["config"], "config")
-    right = _flatten(other_manifest["config"], "config")
-    keys = [key for key in {**left, **right} if key != "config.experiment.robots"]
+    """The config entries in which two manifests of one experiment must not differ, in words."""
+    left, right = _shared(manifest, other_manifest), _shared(other_manifest, manifest)
+    keys = list({**left, **right})
     return [
         f"{key} is {left.get(key, ABSENT)!r} in {first} but {right.get(key, ABSENT)!r} in {other}"
         for key in keys
@@ -216,15 +237,18 @@ def _differences(first: Path, manifest: dict, other: Path, other_manifest: dict)
 
 
 def _merge(manifests: dict[Path, dict]) -> dict:
-    """The first manifest, its robot list the union of all (in order of appearance)."""
-    (first, manifest), *others = manifests.items()
-    for other, other_manifest in others:
-        differences = _differences(first, manifest, other, other_manifest)
-        if differences:
-            raise ResultsError("not the same experiment: " + "; ".join(differences))
-    merged = copy.deepcopy(manifest)
-    robots = [robot for m in manifests.values() for robot in experiment(m)["robots"]]
-    merged["config"]["experiment"]["robots"] = list(dict.fromkeys(robots))
+    """The first manifest, its robot and learner lists the unions of all (in order of
+    appearance)."""
+    items = list(manifests.items())
+    for i, (first, manifest) in enumerate(items):
+        for other, other_manifest in items[i + 1 :]:
+            differences = _differences(first, manifest, other, other_manifest)
+            if differences:
+                raise ResultsError("not the same experiment: " + "; ".join(differences))
+    merged = copy.deepcopy(items[0][1])
+    for key in ("robots", "learners"):
+        names = [name for m in manifests.values() for name in experiment(m)[key]]
+        merged["config"]["experiment"][key] = list(dict.fromkeys(names))
     return merged
 
 

@@ -44,6 +44,43 @@ def scatter(hinge_index: jax.Array, values: jax.Array, num_actuators: int) -> ja
     return jnp.zeros(num_actuators, values.dtype).at[hinge_index].set(values, mode="drop")
 
 
+def period_step(
+    mx: mjx.Model,
+    data: mjx.Data,
+    setpoint: jax.Array,
+    target: jax.Array,
+    hinge_index: jax.Array,
+    cfg: SimConfig,
+) -> tuple[mjx.Data, jax.Array]:
+    """One control period: `substeps` MJX steps, the servo set-points slewing to `target`.
+
+    Per hinge, set-point and target are angles (rad); returns (data, set-points) after the
+    period. Trials and the RL environment (lsevo.envs) share it, so their physics is one.
+    """
+    max_delta = cfg.speed_limit * cfg.timestep
+
+    def physics(carry, _):
+        data, setpoint, target = carry
+        setpoint = _slew(setpoint, target, max_delta)
+        ctrl = scatter(hinge_index, setpoint, mx.nu)
+        return (mjx.step(mx, data.replace(ctrl=ctrl)), setpoint, target), None
+
+    (data, setpoint, _), _ = jax.lax.scan(
+        physics, (data, setpoint, target), None, length=cfg.substeps
+    )
+    return data, setpoint
+
+
+def is_finite(data: mjx.Data) -> jax.Array:
+    """Whether the physics state is finite; a trial whose state is not is unstable."""
+    return jnp.isfinite(data.qpos).all() & jnp.isfinite(data.qvel).all()
+
+
+def planar_speed(qpos: jax.Array, qpos0: jax.Array, seconds: float) -> jax.Array:
+    """Speed (cm/s): the core's planar (x, y) displacement from qpos0 to qpos over `seconds`."""
+    return 100.0 * jnp.linalg.norm(qpos[:2] - qpos0[:2]) / seconds
+
+
 def _check_params(params: jax.Array, net: cpg.Network) -> None:
     if params.ndim != 2 or params.shape[1] != net.num_params:
         raise ValueError(
@@ -67,28 +104,18 @@ def rollout(
     so the same function serves a robot's own model and its slot in a padded batch.
     """
     m = cpg.system_matrix(wiring, params)
-    max_delta = cfg.speed_limit * cfg.timestep
-
-    def physics(carry, _):
-        data, setpoint, target = carry
-        setpoint = _slew(setpoint, target, max_delta)
-        ctrl = scatter(hinge_index, setpoint, mx.nu)
-        return (mjx.step(mx, data.replace(ctrl=ctrl)), setpoint, target), None
 
     def period(carry, _):
         data, s, setpoint, finite = carry
         target = jnp.where(wiring.hinge_mask, cpg.output(s) * cfg.joint_range, 0.0)
-        (data, setpoint, _), _ = jax.lax.scan(
-            physics, (data, setpoint, target), None, length=cfg.substeps
-        )
-        finite &= jnp.isfinite(data.qpos).all() & jnp.isfinite(data.qvel).all()
+        data, setpoint = period_step(mx, data, setpoint, target, hinge_index, cfg)
+        finite &= is_finite(data)
         return (data, cpg.rk4_step(m, s, cfg.control_period), setpoint, finite), None
 
     n = wiring.hinge_mask.shape[0]
     init = (data0, cpg.initial_state(n, params.dtype), jnp.zeros(n, params.dtype), jnp.array(True))
     (data, _, _, finite), _ = jax.lax.scan(period, init, None, length=periods)
-    seconds = periods * cfg.control_period
-    speed = 100.0 * jnp.linalg.norm(data.qpos[:2] - data0.qpos[:2]) / seconds
+    speed = planar_speed(data.qpos, data0.qpos, periods * cfg.control_period)
     return jnp.where(finite, speed, jnp.nan)
 
 
@@ -149,6 +176,17 @@ def rollout_c(
     controls = np.asarray(
         jax.jit(jax.vmap(lambda p: setpoints(net, cfg, periods, p)))(params), dtype=np.float64
     )
+    states = step_c(model, controls, threads)
+    # Full-physics state: time, then qpos (free joint first: x, y, z, quaternion, hinges).
+    finite = np.isfinite(states).all(axis=(1, 2))
+    moved = np.linalg.norm(states[:, -1, 1:3] - states[:, 0, 1:3], axis=1)
+    speed = 100.0 * moved / (periods * cfg.control_period)
+    return states, np.where(finite, speed, np.nan)
+
+
+def step_c(model: mujoco.MjModel, controls: np.ndarray, threads: int | None = None) -> np.ndarray:
+    """Full-physics states (B, steps + 1, nstate) of `model` driven by controls (B, steps, nu)
+    from its reset state, stepped by MuJoCo C with one thread per core (`threads` to cap)."""
     data = mujoco.MjData(model)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state0 = np.zeros(mujoco.mj_stateSize(model, spec))
@@ -157,14 +195,7 @@ def rollout_c(
     datas = [mujoco.MjData(model) for _ in range(threads)]
     with mj_rollout.Rollout(nthread=threads) as pool:
         state, _ = pool.rollout(model, datas, np.tile(state0, (len(controls), 1)), controls)
-    states = np.concatenate(
-        [np.broadcast_to(state0, (len(controls), 1, len(state0))), state], axis=1
-    )
-    # Full-physics state: time, then qpos (free joint first: x, y, z, quaternion, hinges).
-    finite = np.isfinite(states).all(axis=(1, 2))
-    moved = np.linalg.norm(states[:, -1, 1:3] - states[:, 0, 1:3], axis=1)
-    speed = 100.0 * moved / (periods * cfg.control_period)
-    return states, np.where(finite, speed, np.nan)
+    return np.concatenate([np.broadcast_to(state0, (len(controls), 1, len(state0))), state], axis=1)
 
 
 def speeds_c(

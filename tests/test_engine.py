@@ -1,7 +1,10 @@
 """The experiment engine: run keys, config checks, resume after SIGKILL, sharding."""
 
+import dataclasses
+import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -13,7 +16,7 @@ import pandas as pd
 import pytest
 
 from lsevo import config, experiment
-from lsevo.engine import RunId, lane_count, run_key
+from lsevo.engine import Engine, RunId, lane_count, run_key
 
 TINY = """
 [experiment]
@@ -118,15 +121,10 @@ def test_rerun_of_a_finished_experiment_adds_nothing(tiny, uninterrupted):
     pd.testing.assert_frame_equal(_evaluations(uninterrupted), before)
 
 
-def test_sharded_over_four_devices_equals_one_device(tiny, uninterrupted, tmp_path):
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
-    out = tmp_path / "sharded"
-    proc = _lsevo("run", str(tiny), "--out", str(out), env=env)
-    assert proc.wait(timeout=900) == 0, proc.stderr.read()
-    manifest = (out / "manifest.json").read_text()
-    assert manifest.count('"cpu:') == 4
-    # XLA compiles the per-device program for a quarter of the lanes, with other float32
-    # rounding (~1e-6); gait dynamics are chaotic, so a few later trials drift further apart.
+def _assert_like_one_device(out: Path, uninterrupted: Path) -> None:
+    """The same evaluations as the one-device run: XLA compiles the per-device program for a
+    quarter of the lanes, with other float32 rounding (~1e-6); gait dynamics are chaotic, so
+    a few later trials drift further apart."""
     sharded, single = _evaluations(out), _evaluations(uninterrupted)
     key = ["learner", "robot", "repetition", "evaluation"]
     pd.testing.assert_frame_equal(sharded[key], single[key])
@@ -135,6 +133,43 @@ def test_sharded_over_four_devices_equals_one_device(tiny, uninterrupted, tmp_pa
     np.testing.assert_allclose(sharded.fitness[first], single.fitness[first], rtol=1e-4)
     close = np.isclose(sharded.fitness, single.fitness, rtol=1e-3)
     assert close.mean() > 0.9
+
+
+def test_sharded_over_four_devices_equals_one_device(tiny, uninterrupted, tmp_path):
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    out = tmp_path / "sharded"
+    proc = _lsevo("run", str(tiny), "--out", str(out), env=env)
+    assert proc.wait(timeout=900) == 0, proc.stderr.read()
+    manifest = (out / "manifest.json").read_text()
+    assert manifest.count('"cpu:') == 4
+    _assert_like_one_device(out, uninterrupted)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_of_two_devices_equal_one_device(tiny, uninterrupted, tmp_path):
+    """jax.distributed on one machine: two CPU processes share one 4-device mesh."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    out, port = tmp_path / "two", _free_port()
+    procs = [
+        _lsevo(
+            *("run", str(tiny), "--out", str(out), "--distributed"),
+            *("--coordinator", f"localhost:{port}", "--num-processes", "2"),
+            *("--process-id", str(i)),
+            env=env,
+        )
+        for i in range(2)
+    ]
+    for proc in procs:
+        assert proc.wait(timeout=900) == 0, proc.stderr.read()
+    assert "runs finished" in procs[0].stdout.read()  # only the first process reports
+    assert "runs finished" not in procs[1].stdout.read()
+    assert len(json.loads((out / "manifest.json").read_text())["device"]) == 4
+    _assert_like_one_device(out, uninterrupted)
 
 
 def test_a_directory_made_with_another_config_is_refused(tiny, uninterrupted, tmp_path):
@@ -160,6 +195,7 @@ def test_a_directory_made_with_another_config_is_refused(tiny, uninterrupted, tm
         ({"learners": {"bo": {"alpha": 1}}}, "[learners.bo]"),
         ({"controller": {"neighbours": "within3"}}, "[controller]"),
         ({"engine": {"lane_growth": 1}}, "lane_growth must be at least 2"),
+        ({"engine": {"max_waste": -1}}, "max_waste must be a number >= 0 or inf"),
         ({"results": {}}, "unknown section"),
     ],
 )
@@ -185,10 +221,20 @@ def test_shipped_configs_are_valid():
 
 
 def test_engine_settings_reach_the_config():
-    data = {"experiment": dict(MINIMAL), "engine": {"lane_growth": 8, "checkpoint_every": 3}}
-    cfg = config.from_dict(data)
-    assert (cfg.lane_growth, cfg.checkpoint_every) == (8, 3)
-    assert cfg.to_dict()["engine"] == {"lane_growth": 8, "checkpoint_every": 3}
+    engine = {"lane_growth": 8, "checkpoint_every": 3, "max_waste": float("inf")}
+    cfg = config.from_dict({"experiment": dict(MINIMAL), "engine": engine})
+    assert (cfg.lane_growth, cfg.checkpoint_every, cfg.max_waste) == (8, 3, float("inf"))
+    # the manifest is JSON, which has no infinity: "inf" stands for it and reads back
+    assert cfg.to_dict()["engine"] == dict(engine, max_waste="inf")
+    assert config.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+
+
+def test_max_waste_decides_the_padded_batches():
+    cfg = config.from_dict({"experiment": dict(MINIMAL, robots=["spider", "gecko", "snake"])})
+    alone = Engine(dataclasses.replace(cfg, max_waste=0.0))
+    union = Engine(dataclasses.replace(cfg, max_waste=float("inf")))
+    assert [s.robots for s in alone.sims] == [("spider",), ("gecko",), ("snake",)]
+    assert [s.robots for s in union.sims] == [("spider", "gecko", "snake")]
 
 
 def test_unreadable_config_is_a_clear_error(tmp_path):

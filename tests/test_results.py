@@ -162,6 +162,33 @@ def test_directories_of_different_experiments_are_refused(tmp_path):
     assert "config.sim.dt is 0.005 in" in str(error.value)
 
 
+def test_directories_of_different_learners_are_one_experiment(tmp_path):
+    frame = evaluations()
+    engine = manifest(learners=["bo", "nipes"])
+    engine["config"] |= {"learners": {"nipes": {"sigma": 0.1}}, "engine": {"lane_growth": 2}}
+    other = manifest(learners=["revde"])  # its own learner settings, no engine section
+    other["config"]["learners"] = {"revde": {"population": 10}}
+    write_experiment(tmp_path / "a", frame[frame["learner"] != "revde"], engine)
+    write_experiment(tmp_path / "b", frame[frame["learner"] == "revde"], other)
+    loaded, merged = results.load([tmp_path / "a", tmp_path / "b"])
+    assert len(loaded) == len(frame)
+    assert merged["config"]["experiment"]["learners"] == list(LEARNERS)
+
+
+def test_a_learners_settings_must_agree_where_both_directories_run_it(tmp_path):
+    frame = evaluations()
+    for name, learners, robots, sigma in (
+        ("a", ["bo", "nipes"], ROBOTS[:2], 0.1),
+        ("b", ["nipes", "revde"], ROBOTS[2:], 0.2),
+    ):
+        own = manifest(robots=robots, learners=learners)
+        own["config"]["learners"] = {"nipes": {"sigma": sigma}}
+        rows = frame[frame["learner"].isin(learners) & frame["robot"].isin(robots)]
+        write_experiment(tmp_path / name, rows, own)
+    with pytest.raises(ResultsError, match="config.learners.nipes.sigma is 0.1 in"):
+        results.load([tmp_path / "a", tmp_path / "b"])
+
+
 def test_duplicate_evaluations_are_refused_naming_the_files(tmp_path):
     frame = evaluations()
     write_experiment(tmp_path / "a", frame)

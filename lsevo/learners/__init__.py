@@ -46,11 +46,13 @@ def run(
     num_dims: int,
     key: jax.Array,
     budget: int = 300,
+    x0: jax.Array | None = None,
     **overrides: Any,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """One learning run of exactly ``budget`` evaluations of ``objective`` (batch -> fitness).
 
+    ``x0`` optionally seeds the run with a point of [0, 1]^d (see ``lsevo.learners.base``).
     Returns (history (budget,): cleaned fitness of every evaluation in order, best_x, best
-    fitness). Jittable with everything but ``key`` static, and vmappable over ``key``.
+    fitness). Jittable with everything but ``key`` and ``x0`` static, vmappable over both.
     """
-    return base.run_strategy(make(name, num_dims, budget, **overrides), objective, key)
+    return base.run_strategy(make(name, num_dims, budget, **overrides), objective, key, x0)

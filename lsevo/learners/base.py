@@ -3,6 +3,12 @@
 A learner is a :class:`Strategy` of pure functions over an explicit pytree state, in the
 style of optax / evosax, so that thousands of learning runs can be ``jax.vmap``-ed together.
 Every learner state has a ``progress`` field (:class:`Progress`) that this module maintains.
+
+Initial point: ``init(key, x0)`` may seed a run with a point of [0, 1]^d (for instance
+controller weights inherited from a parent); each learner documents what it does with it. An x0
+with any non-finite entry means "no initial point", the same as ``x0=None``, so that one vmapped
+batch of runs can mix seeded and unseeded runs. Without an initial point every learner behaves
+exactly (bitwise) as if ``x0`` did not exist.
 """
 
 from __future__ import annotations
@@ -48,7 +54,7 @@ class Progress(NamedTuple):
 class Strategy(NamedTuple):
     """A learner: pure ``init``/``ask``/``tell`` plus the static facts an engine needs."""
 
-    init: Callable[[Array], State]  # init(key) -> state
+    init: Callable[..., State]  # init(key, x0=None) -> state
     ask: Callable[[Array, State], tuple[Array, Array, State]]  # -> (x, mask, state)
     tell: Callable[[State, Array, Array], State]  # tell(state, x, fitness) -> state
     max_batch: int  # rows of every ask
@@ -96,6 +102,29 @@ def new_progress(num_dims: int, max_batch: int, dtype: jnp.dtype) -> Progress:
     )
 
 
+class Start(NamedTuple):
+    """A run's initial point as its state carries it (finite, so states stay finite)."""
+
+    point: Array  # (num_dims,) x0 clipped to [0, 1]^d; zeros when there is none
+    given: Array  # () bool
+
+
+def start(x0: Array | None, num_dims: int, dtype: jnp.dtype) -> Start:
+    """The initial point of ``init(key, x0)``: none for None or an x0 with a non-finite entry."""
+    if x0 is None:
+        return Start(jnp.zeros((num_dims,), dtype), jnp.zeros((), bool))
+    x0 = jnp.asarray(x0, dtype)
+    if x0.shape != (num_dims,):
+        raise ValueError(f"x0 must have shape ({num_dims},), got {x0.shape}")
+    given = jnp.all(jnp.isfinite(x0))
+    return Start(jnp.where(given, jnp.clip(x0, 0.0, 1.0), 0.0), given)
+
+
+def seed_row(x: Array, start: Start, first: Array | bool = True) -> Array:
+    """The batch ``x`` with its row 0 replaced by the initial point on a seeded run's first ask."""
+    return x.at[0].set(jnp.where(first & start.given, start.point.astype(x.dtype), x[0]))
+
+
 def request(progress: Progress, wanted: Array, budget: int) -> tuple[Array, Progress]:
     """Cap the rows a learner wants to the budget left (first rows first) and mark them pending."""
     mask = wanted & (jnp.cumsum(wanted) <= budget - progress.used)
@@ -137,16 +166,17 @@ def receive(progress: Progress, x: Array, fitness: Array) -> tuple[Progress, Arr
 
 
 def run_strategy(
-    strategy: Strategy, objective: Objective, key: Array
+    strategy: Strategy, objective: Objective, key: Array, x0: Array | None = None
 ) -> tuple[Array, Array, Array]:
     """A whole learning run: (fitness of every evaluation in order, best x, best fitness).
 
-    ``objective`` maps a (max_batch, num_dims) batch to (max_batch,) fitness. The loop is a
-    ``lax.scan`` over the static ``strategy.max_ticks`` with a done flag, so it jits and vmaps.
+    ``objective`` maps a (max_batch, num_dims) batch to (max_batch,) fitness; ``x0`` is the
+    optional initial point. The loop is a ``lax.scan`` over the static ``strategy.max_ticks``
+    with a done flag, so it jits and vmaps.
     """
     budget = strategy.budget
     init_key, loop_key = jax.random.split(key)
-    state = strategy.init(init_key)
+    state = strategy.init(init_key) if x0 is None else strategy.init(init_key, x0)
     history = jnp.full((budget,), jnp.nan, state.progress.worst.dtype)
 
     def step(carry: tuple[State, Array], key: Array) -> tuple[State, Array]:

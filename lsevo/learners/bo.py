@@ -4,6 +4,7 @@ The GP keeps a fixed (budget, d) buffer of observations and the inverse of the C
 of its Gram matrix, grown one row per new point (O(budget^2)), so that asking is matrix
 products only and 1,800 runs can share one GPU. The acquisition is maximised by quasi-random
 candidates followed by a few projected Adam steps from the best of them (limbo used DIRECT).
+An initial point x0 takes the place of the first Latin-hypercube point.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ class BOState(NamedTuple):
 
     progress: base.Progress
     gp: GP
+    start: base.Start  # the initial point, if any
 
 
 def matern52(a: Array, b: Array, variance: float, length_scale: float) -> Array:
@@ -163,15 +165,19 @@ def make(config: BOConfig, num_dims: int, budget: int) -> base.Strategy:
     batch = config.init_samples
     steps = kronecker_steps(num_dims)
 
-    def init(key: Array) -> BOState:
+    def init(key: Array, x0: Array | None = None) -> BOState:
         del key  # BO's randomness is all in ask
-        return BOState(base.new_progress(num_dims, batch, dtype), empty_gp(budget, num_dims, dtype))
+        return BOState(
+            base.new_progress(num_dims, batch, dtype),
+            empty_gp(budget, num_dims, dtype),
+            base.start(x0, num_dims, dtype),
+        )
 
     def ask(key: Array, state: BOState) -> tuple[Array, Array, BOState]:
         first = state.gp.count == 0
         x = lax.cond(
             first,
-            lambda: latin_hypercube(key, batch, num_dims, dtype),
+            lambda: base.seed_row(latin_hypercube(key, batch, num_dims, dtype), state.start),
             lambda: (
                 jnp.zeros((batch, num_dims), dtype).at[0].set(acquire(key, state.gp, config, steps))
             ),
@@ -189,6 +195,6 @@ def make(config: BOConfig, num_dims: int, budget: int) -> base.Strategy:
             return add_point(gp, x[order[i]], scaled[order[i]], config)
 
         gp = lax.fori_loop(0, jnp.sum(mask), append, state.gp)
-        return BOState(progress, gp)
+        return state._replace(progress=progress, gp=gp)
 
     return base.Strategy(init, ask, tell, batch, 1 + budget - batch, num_dims, budget, config)

@@ -6,6 +6,8 @@ that libcmaes (the authors' code) and pycma use. CMA-ES ranks a blend of fitness
 genome's novelty whose novelty share falls by a fixed decrement a generation; on stagnation it
 restarts from the best point so far with a doubled population. Populations live in a fixed
 ``max_batch`` of rows (the largest population the budget can ever pay for) with a mask.
+An initial point x0 is the first mean (otherwise a uniform random point); note that the
+paper's sigma of 1 spreads the first population over the whole box around it.
 """
 
 from __future__ import annotations
@@ -225,10 +227,12 @@ def make(config: NIPESConfig, num_dims: int, budget: int) -> base.Strategy:
     capacity = budget if with_novelty else 0
     threshold = config.stagnation_threshold
 
-    def init(key: Array) -> NIPESState:
+    def init(key: Array, x0: Array | None = None) -> NIPESState:
+        start = base.start(x0, num_dims, dtype)
+        mean = jnp.where(start.given, start.point, jax.random.uniform(key, (num_dims,), dtype))
         return NIPESState(
             progress=base.new_progress(num_dims, batch, dtype),
-            search=new_search(jax.random.uniform(key, (num_dims,), dtype), config),
+            search=new_search(mean, config),
             popsize=jnp.asarray(config.popsize, jnp.int32),
             archive=jnp.zeros((capacity, num_dims), dtype),
             archive_count=jnp.zeros((), jnp.int32),

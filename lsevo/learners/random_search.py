@@ -1,4 +1,7 @@
-"""Random search: independent uniform samples of [0, 1]^d, the floor every learner must beat."""
+"""Random search: independent uniform samples of [0, 1]^d, the floor every learner must beat.
+
+An initial point x0 is the first point evaluated (it replaces the first uniform sample).
+"""
 
 from __future__ import annotations
 
@@ -25,9 +28,10 @@ class RandomConfig(base.Config):
 
 
 class RandomState(NamedTuple):
-    """Random search keeps only the shared bookkeeping."""
+    """Random search keeps the shared bookkeeping and the initial point."""
 
     progress: base.Progress
+    start: base.Start  # the initial point, if any
 
 
 def make(config: RandomConfig, num_dims: int, budget: int) -> base.Strategy:
@@ -35,16 +39,19 @@ def make(config: RandomConfig, num_dims: int, budget: int) -> base.Strategy:
     dtype = jnp.dtype(config.dtype)
     batch = config.batch_size
 
-    def init(key: Array) -> RandomState:
+    def init(key: Array, x0: Array | None = None) -> RandomState:
         del key  # all randomness is in ask
-        return RandomState(base.new_progress(num_dims, batch, dtype))
+        return RandomState(
+            base.new_progress(num_dims, batch, dtype), base.start(x0, num_dims, dtype)
+        )
 
     def ask(key: Array, state: RandomState) -> tuple[Array, Array, RandomState]:
         x = jax.random.uniform(key, (batch, num_dims), dtype)
+        x = base.seed_row(x, state.start, state.progress.used == 0)
         mask, progress = base.request(state.progress, jnp.ones((batch,), bool), budget)
-        return x, mask, RandomState(progress)
+        return x, mask, state._replace(progress=progress)
 
     def tell(state: RandomState, x: Array, fitness: Array) -> RandomState:
-        return RandomState(base.receive(state.progress, x, fitness)[0])
+        return state._replace(progress=base.receive(state.progress, x, fitness)[0])
 
     return base.Strategy(init, ask, tell, batch, -(-budget // batch), num_dims, budget, config)

@@ -3,6 +3,7 @@
 From the mu parents x1 and two shuffles of them x2, x3, three children sets
 y1 = x1 + F (x2 - x3), y2 = x2 + F (x3 - y1), y3 = x3 + F (y1 - y2), each crossed uniformly
 with its parent set (probability CR), clipped to [0, 1]; (mu + 3 mu) selection keeps the best mu.
+An initial point x0 takes the place of the first random point of the first generation.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ class RevDEState(NamedTuple):
     parents: Array  # (num_parents, d)
     parent_fitness: Array  # (num_parents,) -inf for empty slots
     generation: Array  # () int32 told generations
+    start: base.Start  # the initial point, if any
 
 
 def transform(x1: Array, x2: Array, x3: Array, scale: float, clip_each: bool = False) -> Array:
@@ -86,20 +88,21 @@ def make(config: RevDEConfig, num_dims: int, budget: int) -> base.Strategy:
     mu = config.num_parents
     batch = max(config.init_size, 3 * mu)
 
-    def init(key: Array) -> RevDEState:
+    def init(key: Array, x0: Array | None = None) -> RevDEState:
         del key  # RevDE's randomness is all in ask
         return RevDEState(
             progress=base.new_progress(num_dims, batch, dtype),
             parents=jnp.zeros((mu, num_dims), dtype),
             parent_fitness=jnp.full((mu,), -jnp.inf, dtype),
             generation=jnp.zeros((), jnp.int32),
+            start=base.start(x0, num_dims, dtype),
         )
 
     def ask(key: Array, state: RevDEState) -> tuple[Array, Array, RevDEState]:
         first = state.generation == 0
         x = lax.cond(
             first,
-            lambda: jax.random.uniform(key, (batch, num_dims), dtype),
+            lambda: base.seed_row(jax.random.uniform(key, (batch, num_dims), dtype), state.start),
             lambda: (
                 jnp.zeros((batch, num_dims), dtype)
                 .at[: 3 * mu]
@@ -115,7 +118,7 @@ def make(config: RevDEConfig, num_dims: int, budget: int) -> base.Strategy:
         pool = jnp.concatenate([state.parents, jnp.asarray(x, dtype)])
         scores = jnp.concatenate([state.parent_fitness, jnp.where(mask, cleaned, -jnp.inf)])
         keep = lax.top_k(scores, mu)[1]
-        return RevDEState(
+        return state._replace(
             progress=progress,
             parents=pool[keep],
             parent_fitness=scores[keep],

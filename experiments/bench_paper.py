@@ -1,0 +1,329 @@
+"""The paper's protocol on one machine: lsevo end to end, the physics bound, the CPU baseline.
+
+    python experiments/bench_paper.py --repetitions 2 --budget 60 --out bench_paper.json
+
+Measures in one run, on the default JAX device and on every CPU core of the same machine:
+
+1. End to end: a slice of experiments/paper.toml (all robots and learners, `--repetitions`,
+   `--budget` trials per run) through `lsevo.experiment.run`, results written to a temporary
+   directory; per tick, its lanes and wall time. A tick whose lanes an earlier tick had runs
+   compiled code (steady); the others also trace and compile. `--trial-seconds` may shorten
+   the slice's trials: a physics step costs the same at any point of a trial, and the ticks'
+   structure does not depend on it.
+2. The physics bound: bare `mjx.step` with precomputed servo set-points on the same padded
+   batches, `--bound-lanes` lanes each, `--bound-seconds` of simulated time.
+3. The CPU baseline: MuJoCo C (`mujoco.rollout`, one thread per core) stepping every robot's
+   own model with the same settings and precomputed set-points.
+
+Then it extrapolates the full protocol (`--config`, default paper.toml): the learners' tick
+schedule comes from running them with a cheap stand-in fitness (one repetition, the requests
+scaled by the repetitions); each tick costs what the physics bound predicts for its lanes,
+divided by the steady ticks' measured share of the bound, and each distinct lane tuple adds
+the slice's mean compile cost. Prints one table, writes JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from lsevo import batch, config, cpg, experiment
+from lsevo.cli import enable_compilation_cache
+from lsevo.engine import Engine, lane_count
+from lsevo.model import mj_model
+from lsevo.trial import num_periods, setpoints, step_c
+
+ROOT = Path(__file__).parent
+
+
+def stand_in(x: jax.Array) -> jax.Array:
+    """A cheap fitness (cm/s scale) with an interior optimum, in place of a trial."""
+    return 10.0 * (1.0 - jnp.mean((x - 0.3) ** 2, axis=-1))
+
+
+def schedule(cfg: config.ExperimentConfig) -> list[tuple[int, ...]]:
+    """Lanes per padded batch of every tick of `cfg`, from one repetition of each run with the
+    stand-in fitness, its requests scaled by the repetitions (NIPES's restarts depend on
+    fitness, so its part is an estimate; BO's and RevDE's are exact)."""
+    engine = Engine(dataclasses.replace(cfg, repetitions=1))
+    tell = jax.jit(engine.tell)
+    states, lanes, tick = engine.init(), [], 0
+    while engine.finished(states) < len(engine.runs) and tick < engine.max_ticks:
+        xs, masks, asked, counts = engine.ask(states, jnp.int32(tick))
+        states = tell(asked, xs, masks, [stand_in(x) for x in xs])
+        requests = np.asarray(counts) * cfg.repetitions
+        lanes.append(tuple(lane_count(int(c), cfg.lane_growth) for c in requests))
+        tick += 1
+    return lanes
+
+
+def end_to_end(cfg: config.ExperimentConfig) -> dict:
+    """The slice through `lsevo.experiment.run`: totals and every tick's lanes and seconds."""
+    with tempfile.TemporaryDirectory() as out:
+        done = experiment.run(cfg, out, show_progress=False)
+    return {
+        "wall_s": done.wall_s,
+        "trials": done.evaluations,
+        "sim_s_per_s": done.evaluations * cfg.trial_seconds / done.wall_s,
+        "trials_per_s": done.evaluations / done.wall_s,
+        "lane_utilisation": done.lane_utilisation,
+        "ticks": [
+            {"tick": t.tick, "lanes": list(t.lanes), "evals": t.evaluations, "s": t.seconds}
+            for t in done.tick_log
+        ],
+    }
+
+
+def steady(ticks: list[dict]) -> tuple[list[dict], list[dict]]:
+    """(ticks whose lanes an earlier tick had: compiled already, the others: they compiled)."""
+    seen, warm, cold = set(), [], []
+    for t in ticks:
+        (warm if tuple(t["lanes"]) in seen else cold).append(t)
+        seen.add(tuple(t["lanes"]))
+    return warm, cold
+
+
+def _lane_controls(
+    padded: batch.PaddedBatch, nets: list[cpg.Network], lanes: int, steps: int, periods: int
+):
+    """Set-points (lanes, steps, max hinges) of random CPGs, lanes dealt round-robin over the
+    batch's robots, and each lane's robot slot."""
+    per_robot = -(-lanes // len(nets))
+    sets = []
+    for r, net in enumerate(nets):
+        params = jax.random.uniform(jax.random.key(r), (per_robot, net.num_params))
+        run = jax.jit(jax.vmap(lambda p, net=net: setpoints(net, padded.cfg, periods, p)))
+        sets.append(np.asarray(run(params))[:, :steps])
+    controls = batch.pad_hinges(sets, padded.max_hinges)  # (robots, per_robot, steps, width)
+    lane = np.arange(lanes)
+    return controls[lane % len(nets), lane // len(nets)], (lane % len(nets)).astype(np.int32)
+
+
+def _bound_step(mx, data0, hinge_index, slots, controls):
+    """Final qpos of every lane stepped through its controls: bare mjx.step in a scan."""
+
+    def one(slot, u):
+        pick = lambda tree: jax.tree.map(lambda a: a[slot], tree)  # noqa: E731
+        return batch.simulate(pick(mx), pick(data0), hinge_index[slot], u, every=u.shape[0])[-1]
+
+    return jax.vmap(one)(slots, controls)
+
+
+def physics_bound(engine: Engine, lanes: list[int], seconds: float) -> list[dict]:
+    """Seconds per physics step of `lanes` lanes of each padded batch (compile timed apart)."""
+    cfg = engine.cfg.sim
+    periods = num_periods(seconds, cfg)
+    steps = periods * cfg.substeps
+    rows = []
+    for s, sim in enumerate(engine.sims):
+        nets = [cpg.network(body, engine.cfg.neighbours) for body in sim.batch.bodies]
+        for count in lanes:
+            controls, slots = _lane_controls(sim.batch, nets, count, steps, periods)
+            args = (
+                sim.batch.mjx_model,
+                sim.batch.data0,
+                jnp.asarray(sim.batch.hinge_index),
+                jnp.asarray(slots),
+                jnp.asarray(controls),
+            )
+            t0 = time.perf_counter()
+            compiled = jax.jit(_bound_step).lower(*args).compile()
+            compile_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            qpos = np.asarray(jax.block_until_ready(compiled(*args)))
+            wall = time.perf_counter() - t0
+            rows.append(
+                {
+                    "batch": s,
+                    "robots": len(nets),
+                    "lanes": count,
+                    "compile_s": compile_s,
+                    "wall_s": wall,
+                    "step_s": wall / steps,
+                    "steps_per_s": count * steps / wall,
+                    "sim_s_per_s": count * seconds / wall,
+                    "unstable": int((~np.isfinite(qpos).all(axis=1)).sum()),
+                }
+            )
+            print(f"bound {rows[-1]}", flush=True)
+    return rows
+
+
+def cpu_baseline(engine: Engine, trials: int, seconds: float) -> dict:
+    """MuJoCo C on every core: each robot's own model, `trials` precomputed controllers."""
+    cfg, threads = engine.cfg.sim, os.cpu_count() or 1
+    periods = num_periods(seconds, cfg)
+    wall, total = 0.0, 0
+    for sim in engine.sims:
+        for body in sim.batch.bodies:
+            net = cpg.network(body, engine.cfg.neighbours)
+            params = jax.random.uniform(jax.random.key(0), (trials, net.num_params))
+            run = jax.jit(jax.vmap(lambda p, net=net: setpoints(net, cfg, periods, p)))
+            controls = np.asarray(run(params), np.float64)
+            model = mj_model(body, cfg)
+            t0 = time.perf_counter()
+            step_c(model, controls, threads)
+            wall += time.perf_counter() - t0
+            total += trials
+    return {
+        "threads": threads,
+        "trials": total,
+        "wall_s": wall,
+        "sim_s_per_s": total * seconds / wall,
+    }
+
+
+def _step_seconds(bound: list[dict], s: int, lanes: int) -> float:
+    """Predicted seconds per physics step of `lanes` lanes of batch s: log-log interpolation
+    between measured lane counts, flat below the smallest (latency-bound), linear in lanes
+    above the largest (throughput-bound)."""
+    rows = sorted((r["lanes"], r["step_s"]) for r in bound if r["batch"] == s)
+    xs, ys = np.log([r[0] for r in rows]), np.log([r[1] for r in rows])
+    if lanes >= rows[-1][0]:
+        return rows[-1][1] * lanes / rows[-1][0]
+    return float(np.exp(np.interp(np.log(lanes), xs, ys)))
+
+
+def predict(ticks: list[tuple[int, ...]], bound: list[dict], steps: int) -> float:
+    """Physics-bound seconds of a tick schedule (lanes per padded batch per tick)."""
+    return sum(
+        steps * _step_seconds(bound, s, count)
+        for lanes in ticks
+        for s, count in enumerate(lanes)
+        if count
+    )
+
+
+def _configs(args: argparse.Namespace) -> tuple[config.ExperimentConfig, ...]:
+    """The full protocol and the slice, both checked like any experiment config."""
+    data = config.load(args.config).to_dict()
+    if args.max_waste is not None:
+        data["engine"]["max_waste"] = args.max_waste
+    full = config.from_dict(data, str(args.config))
+    data["experiment"].update(repetitions=args.repetitions, budget=args.budget)
+    data["experiment"]["trial_seconds"] = args.trial_seconds or full.trial_seconds
+    return full, config.from_dict(data, "the slice (--repetitions, --budget, --trial-seconds)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=ROOT / "paper.toml")
+    parser.add_argument("--repetitions", type=int, default=2, help="of the slice")
+    parser.add_argument("--budget", type=int, default=60, help="trials per run in the slice")
+    parser.add_argument("--trial-seconds", type=float, default=None, help="slice; default: config")
+    parser.add_argument("--max-waste", type=float, default=None, help="override [engine]")
+    parser.add_argument("--bound-lanes", default="256,1024,4096,16384")
+    parser.add_argument("--bound-seconds", type=float, default=10.0)
+    parser.add_argument("--cpu-trials", type=int, default=32, help="per robot")
+    parser.add_argument("--cpu-seconds", type=float, default=10.0)
+    parser.add_argument(
+        "--skip", default="", help="comma list of: slice, bound (and the schedule), cpu"
+    )
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    skip = set(filter(None, args.skip.split(",")))
+    enable_compilation_cache()  # a rerun of the benchmark loads what this one compiled
+
+    try:
+        full, part = _configs(args)
+    except config.ConfigError as e:
+        parser.error(str(e))
+    engine = Engine(part)
+    result = {
+        "device": str(jax.devices()[0]),
+        "devices": len(jax.devices()),
+        "host": platform.node(),
+        "cpu_count": os.cpu_count(),
+        "jax": jax.__version__,
+        "date": time.strftime("%Y-%m-%d"),
+        "config": str(args.config),
+        "slice": {"repetitions": part.repetitions, "budget": part.budget},
+        "batches": [list(sim.robots) for sim in engine.sims],
+    }
+    save = lambda: args.out.write_text(json.dumps(result, indent=1))  # noqa: E731
+    if "bound" not in skip:  # each phase saved as it ends: a killed run keeps the others
+        t0 = time.perf_counter()
+        result["schedule"] = schedule(full)
+        print(f"schedule: {len(result['schedule'])} ticks ({time.perf_counter() - t0:.0f} s)")
+        lanes = [int(x) for x in args.bound_lanes.split(",")]
+        result["bound"] = physics_bound(engine, lanes, args.bound_seconds)
+        save()
+    if "cpu" not in skip:
+        result["cpu"] = cpu_baseline(engine, args.cpu_trials, args.cpu_seconds)
+        print(f"cpu {result['cpu']}", flush=True)
+        save()
+    if "slice" not in skip:
+        result["slice"].update(end_to_end(part))
+    _summarise(result, full, part)
+    save()
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds / 60:.1f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
+
+
+def _summarise(result: dict, full: config.ExperimentConfig, part: config.ExperimentConfig) -> None:
+    """Add the extrapolation and print the table."""
+    steps = num_periods(full.trial_seconds, full.sim) * full.sim.substeps
+    trials = len(full.learners) * len(full.robots) * full.repetitions * full.budget
+    rows = [f"| device | {result['device']} ({result['date']}) |"]
+    if "bound" in result:
+        physics = predict(result["schedule"], result["bound"], steps)
+        result["full_physics_bound_s"] = physics
+        rows.append(f"| full protocol, physics bound | {_duration(physics)} |")
+        best = max(r["sim_s_per_s"] for r in result["bound"])
+        rows.append(f"| physics bound, best batch | {best:,.0f} sim s/s |")
+    if "wall_s" in result["slice"]:
+        e2e = result["slice"]
+        rows.append(
+            f"| slice end to end | {e2e['sim_s_per_s']:,.0f} sim s/s, "
+            f"{e2e['trials_per_s']:,.1f} trials/s, lanes {e2e['lane_utilisation']:.0%} |"
+        )
+        warm, cold = steady(e2e["ticks"])
+        if "bound" in result and warm:
+            part_steps = num_periods(part.trial_seconds, part.sim) * part.sim.substeps
+            bound_s = [predict([tuple(t["lanes"])], result["bound"], part_steps) for t in cold]
+            ratio = predict([tuple(t["lanes"]) for t in warm], result["bound"], part_steps) / sum(
+                t["s"] for t in warm
+            )
+            # what a tick that compiles costs beyond its steady time, on average
+            extra = [t["s"] - b / ratio for t, b in zip(cold, bound_s, strict=True)]
+            compile_s = float(np.mean(extra))
+            distinct = len(set(result["schedule"]))
+            full_s = physics / ratio + distinct * compile_s
+            result.update(
+                slice_fraction_of_bound=ratio,
+                compile_per_lane_tuple_s=compile_s,
+                full_distinct_lane_tuples=distinct,
+                full_extrapolated_s=full_s,
+            )
+            rows.append(
+                f"| slice end to end (compiled ticks), share of the physics bound | {ratio:.0%} |"
+            )
+            rows.append(
+                f"| compile per lane tuple | {compile_s:.0f} s x {distinct} in the full protocol |"
+            )
+            rows.append(f"| full protocol, extrapolated | {_duration(full_s)} |")
+    if "cpu" in result:
+        cpu = result["cpu"]
+        rows.append(f"| MuJoCo C, {cpu['threads']} threads | {cpu['sim_s_per_s']:,.0f} sim s/s |")
+        cpu_s = trials * full.trial_seconds / cpu["sim_s_per_s"]
+        result["full_cpu_s"] = cpu_s
+        rows.append(f"| full protocol, MuJoCo C all cores | {_duration(cpu_s)} |")
+        if "full_extrapolated_s" in result:
+            rows.append(f"| lsevo / CPU | {cpu_s / result['full_extrapolated_s']:.2g} x |")
+    print("\n| measure | value |\n|---|---|\n" + "\n".join(rows))
+
+
+if __name__ == "__main__":
+    main()

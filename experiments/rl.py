@@ -1,0 +1,252 @@
+"""PPO runs (Brax) for robots x repetitions into a results directory for `lsevo report`.
+
+    python experiments/rl.py experiments/rl.toml --out results/rl [--max-minutes 9] [--shard I/N]
+    lsevo report results/cpg results/rl --out results/report   # beside BO, NIPES, RevDE
+
+The TOML file (experiments/rl.toml):
+
+    [experiment]                 # required
+    robots = ["spider", ...]     # or "suite"
+    repetitions = 10
+    budget = 300                 # episodes of experience per run (trials per CPG run)
+    trial_seconds = 60.0         # episode length (trial length)
+    seed = 0
+    [ppo]                        # optional: lsevo.ppo.PPOConfig fields
+    [simulation]                 # optional: lsevo.model.SimConfig overrides
+
+A run (robot, repetition) is one PPO training, its key `lsevo.engine.run_key` of the seed
+and ("ppo", robot, repetition). A finished run is stored as runs/<part>.json (final policy
+speed, wall time) and then evaluations/<part>.parquet, the commit point: a rerun skips the
+runs stored and starts the others afresh. With --max-minutes no run starts unless the
+slowest run so far still fits in the time left. --shard I/N runs every N-th run from the I-th
+(one process per GPU, e.g. CUDA_VISIBLE_DEVICES=I, all writing to one --out). The table at
+the end covers every stored run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import re
+import sys
+import time
+import tomllib
+import zlib
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from lsevo import ppo, results, robots
+from lsevo.cli import enable_compilation_cache
+from lsevo.engine import RunId, run_key
+from lsevo.envs import RobotEnv
+from lsevo.model import SimConfig
+from lsevo.trial import num_periods
+
+RUNS = "runs"
+VERSIONS = ("lsevo", "jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "numpy")
+
+
+@dataclass(frozen=True)
+class Config:
+    """What to run: PPO on robots x repetitions, each run `budget` episodes of experience."""
+
+    robots: tuple[str, ...]
+    repetitions: int
+    budget: int
+    trial_seconds: float
+    seed: int = 0
+    ppo: ppo.PPOConfig = field(default_factory=ppo.PPOConfig)
+    simulation: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def sim(self) -> SimConfig:
+        return SimConfig(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in self.simulation.items()}
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The manifest's config: the engine's layout, so `lsevo report` merges the two."""
+        return {
+            "experiment": {
+                "learners": [ppo.LEARNER],
+                "robots": list(self.robots),
+                "repetitions": self.repetitions,
+                "budget": self.budget,
+                "trial_seconds": self.trial_seconds,
+                "seed": self.seed,
+            },
+            "learners": {ppo.LEARNER: self.ppo.to_dict()},
+            "simulation": self.simulation,
+        }
+
+
+def load(path: str | Path) -> Config:
+    """Read and check the TOML file; ValueError naming the file and what is wrong."""
+    data = tomllib.loads(Path(path).read_text())
+    exp = data.get("experiment", {})
+    unknown = (set(data) - {"experiment", "ppo", "simulation"}) | (
+        set(exp) - {"robots", "repetitions", "budget", "trial_seconds", "seed"}
+    )
+    if unknown:
+        raise ValueError(f"{path}: unknown section(s) or key(s) {sorted(unknown)}")
+    missing = [
+        key for key in ("robots", "repetitions", "budget", "trial_seconds") if key not in exp
+    ]
+    if missing:
+        raise ValueError(f"{path}: [experiment] lacks {', '.join(missing)}")
+    names = robots.names() if exp.get("robots") == "suite" else exp.get("robots", [])
+    try:
+        cfg = Config(
+            robots=tuple(names),
+            repetitions=int(exp["repetitions"]),
+            budget=int(exp["budget"]),
+            trial_seconds=float(exp["trial_seconds"]),
+            seed=int(exp.get("seed", 0)),
+            ppo=ppo.PPOConfig.from_dict(data.get("ppo", {})),
+            simulation=data.get("simulation", {}),
+        )
+        for name in cfg.robots:
+            robots.resolve(name)
+        cfg.ppo.check(cfg.budget, num_periods(cfg.trial_seconds, cfg.sim))
+    except (ValueError, TypeError, LookupError) as e:
+        raise ValueError(f"{path}: {e.args[0] if e.args else e}") from e
+    if not cfg.robots or cfg.repetitions < 1 or cfg.budget < 1:
+        raise ValueError(f"{path}: needs robots, repetitions >= 1 and budget >= 1")
+    return cfg
+
+
+def manifest(cfg: Config) -> dict[str, Any]:
+    """The results directory's manifest: config, package versions, device, time."""
+    versions = {}
+    for name in VERSIONS:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return {
+        "config": cfg.to_dict(),
+        "versions": versions,
+        "python": platform.python_version(),
+        "device": [str(d) for d in jax.devices()],
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def open_results(cfg: Config, out: Path) -> None:
+    """Create `out` with its manifest, or check that it holds this experiment."""
+    path = out / results.MANIFEST
+    if not path.exists():
+        results.write_manifest(out, manifest(cfg))
+        return
+    old = json.loads(path.read_text())["config"]
+    if old != json.loads(json.dumps(cfg.to_dict())):
+        raise ValueError(f"{out} holds another experiment's results; use another --out")
+
+
+def part(robot: str, repetition: int) -> str:
+    """The run's file name: the robot's name where it is a plain one, else a hash of it."""
+    plain = re.fullmatch(r"[A-Za-z0-9]+", robot)
+    name = robot if plain else f"body{zlib.crc32(robot.encode()):08x}"
+    return f"{ppo.LEARNER}-{name}-{repetition:03d}"
+
+
+def stored(out: Path, robot: str, repetition: int) -> dict[str, Any] | None:
+    """The summary of a stored run (its evaluations written), or None."""
+    name = part(robot, repetition)
+    if not (out / results.EVALUATIONS / f"{name}{results.SUFFIX}").exists():
+        return None
+    return json.loads((out / RUNS / f"{name}.json").read_text())
+
+
+def _number(value: float) -> float | None:
+    """JSON's form of a speed: None for NaN."""
+    return float(value) if np.isfinite(value) else None
+
+
+def run_one(cfg: Config, env: RobotEnv, robot: str, repetition: int, out: Path) -> float:
+    """Train, then store the run (summary, then evaluations); its wall time in seconds."""
+    started = time.perf_counter()
+    key = run_key(cfg.seed, RunId(ppo.LEARNER, robot, repetition))
+    run = ppo.train(env, cfg.ppo, cfg.budget, key)
+    wall = time.perf_counter() - started
+    summary = {
+        "robot": robot,
+        "repetition": repetition,
+        "best_speed": _number(np.nanmax(run.speeds, initial=-np.inf)),
+        "final_speed": _number(run.final_speed),
+        "unstable_episodes": int(np.isnan(run.speeds).sum()),
+        "wall_s": wall,
+        "device": str(jax.devices()[0]),
+    }
+    name, text = part(robot, repetition), json.dumps(summary, indent=1) + "\n"
+    results.atomic_write(out / RUNS / f"{name}.json", lambda f: f.write(text.encode()))
+    results.write_evaluations(out, ppo.evaluations(run, robot, repetition), name)
+    return wall
+
+
+def _mean(runs: list[dict[str, Any]], key: str) -> float:
+    """Mean of a summary entry over runs, None (NaN) left out; NaN without any."""
+    values = [run[key] for run in runs if run[key] is not None]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def table(cfg: Config, out: Path) -> str:
+    """Per robot: stored runs, MBF (mean best episode), final policy speed, wall per run."""
+    lines = [f"{'robot':<12} {'runs':>5} {'MBF':>7} {'final':>7} {'wall s':>7}   (speeds cm/s)"]
+    for robot in cfg.robots:
+        runs = [s for r in range(cfg.repetitions) if (s := stored(out, robot, r))]
+        lines.append(
+            f"{robot:<12} {len(runs):>2}/{cfg.repetitions:<2} {_mean(runs, 'best_speed'):>7.3f} "
+            f"{_mean(runs, 'final_speed'):>7.3f} {_mean(runs, 'wall_s'):>7.1f}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run (or resume) the PPO runs of a config into --out, then print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("config", help="TOML file (experiments/rl.toml)")
+    parser.add_argument("--out", required=True, help="results directory")
+    parser.add_argument("--max-minutes", type=float, default=float("inf"))
+    parser.add_argument(
+        "--shard", default="0/1", help="I/N: this process's share, runs I, I + N, ... (0/1: all)"
+    )
+    args = parser.parse_args(argv)
+    shard, shards = map(int, args.shard.split("/"))
+    enable_compilation_cache()
+    out = Path(args.out)
+    try:
+        cfg = load(args.config)
+        open_results(cfg, out)
+    except (OSError, ValueError) as e:  # tomllib.TOMLDecodeError is a ValueError
+        print(f"rl.py: error: {e}", file=sys.stderr)
+        return 2
+    runs = [(robot, r) for robot in cfg.robots for r in range(cfg.repetitions)][shard::shards]
+    done = [s for robot, r in runs if (s := stored(out, robot, r))]
+    slowest = max((s["wall_s"] for s in done), default=0.0)
+    started, envs, stopped = time.perf_counter(), {}, False
+    for robot, repetition in runs:
+        if stored(out, robot, repetition):
+            continue
+        if slowest > args.max_minutes * 60 - (time.perf_counter() - started):
+            stopped = True
+            break
+        if robot not in envs:
+            envs = {robot: RobotEnv(robots.resolve(robot)[1], cfg.sim, cfg.trial_seconds)}
+        wall = run_one(cfg, envs[robot], robot, repetition, out)
+        slowest = max(slowest, wall)
+        print(f"{robot} repetition {repetition}: {wall:.1f} s", file=sys.stderr, flush=True)
+    print(table(cfg, out))
+    if stopped:
+        print(f"stopped by --max-minutes {args.max_minutes:g}; rerun to resume", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

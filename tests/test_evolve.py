@@ -1,0 +1,227 @@
+"""lsevo.evolve and experiments/evolve.py: config checks, the generation loop, resume, report."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from lsevo import cpg, evolve, evolve_report
+from lsevo.body import parse, walk
+from lsevo.config import ConfigError
+from lsevo.experiment import ExperimentError
+from lsevo.lifetime import Learned, inherit
+
+ROOT = Path(__file__).parent.parent
+QUICK = ROOT / "experiments" / "evolve_quick.toml"
+
+SMALL = {
+    "evolution": {
+        "population": 4,
+        "offspring": 3,
+        "generations": 4,
+        "max_modules": 8,
+        "mode": "lamarckian",
+        "seed": 5,
+    },
+    "learning": {"learner": "revde", "budget": 40, "trial_seconds": 1.0},
+}
+
+
+def config(**changes) -> evolve.EvolveConfig:
+    data = json.loads(json.dumps(SMALL))
+    for dotted, value in changes.items():
+        section, key = dotted.split("__")
+        data.setdefault(section, {})[key] = value
+    return evolve.from_dict(data, "small.toml")
+
+
+class FakeLearn:
+    """lsevo.learn without simulation: a newborn's controller is its inheritance (or a draw
+    from its key) averaged with a draw, its fitness a fixed function of body and controller."""
+
+    def __init__(self, crash_at: int | None = None):
+        self.calls: list[dict] = []
+        self.crash_at = crash_at
+
+    def __call__(self, bodies, learner, *, key, budget, inherited, **settings):
+        self.calls.append({"bodies": bodies, "key": key, "inherited": inherited, **settings})
+        if len(self.calls) == self.crash_at:
+            raise KeyboardInterrupt  # the process dies in the middle of a generation
+        out = []
+        for body, k, parent in zip(bodies, key, inherited, strict=True):
+            d = cpg.network(body).num_params
+            draw = np.random.default_rng(np.asarray(jax.random.key_data(k))).uniform(size=d)
+            if parent is not None:
+                start = inherit(parent[0], parent[1], body)
+                draw = np.where(np.isfinite(start), (start + draw) / 2, draw)
+            fitness = float(10 * draw.mean() + 0.1 * len(walk(body)))
+            out.append(Learned(body, draw, fitness, np.full(budget, fitness)))
+        return out
+
+
+def generations(out: Path) -> list[dict]:
+    """The generation records without their wall times."""
+    records = evolve.read_generations(out)
+    return [{k: v for k, v in r.items() if k not in ("seconds", "learn_seconds")} for r in records]
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    out = tmp_path_factory.mktemp("evolve") / "whole"
+    learn = FakeLearn()
+    done = evolve.run(config(), out, learn_fn=learn, log=lambda line: None)
+    assert done.complete and done.ran == 4
+    return out, learn
+
+
+def test_generations_select_the_best_and_count_their_newborns(whole):
+    out, _ = whole
+    records = evolve.read_generations(out)
+    assert [len(r["born"]) for r in records] == [4, 3, 3, 3]
+    ids = [b["id"] for r in records for b in r["born"]]
+    assert ids == list(range(13))
+    fitness = {b["id"]: b["fitness"] for r in records for b in r["born"]}
+    alive: list[int] = []
+    for record in records:
+        pool = alive + [b["id"] for b in record["born"]]
+        alive = sorted(pool, key=lambda i: (-fitness[i], i))[:4]
+        assert record["population"] == alive
+        for b in record["born"]:
+            assert set(b["parents"]) <= set(pool) - {x["id"] for x in record["born"]}
+            assert parse(b["body"]) is not None and len(walk(parse(b["body"]))) <= 8
+            assert b["traits"]["size"] == len(walk(parse(b["body"])))
+
+
+def test_newborns_learn_together_with_their_own_keys_and_inherit_in_lamarckian_mode(whole):
+    out, learn = whole
+    records = evolve.read_generations(out)
+    params = {b["id"]: b["params"] for r in records for b in r["born"]}
+    assert len(learn.calls) == 4
+    for call, record in zip(learn.calls, records, strict=True):
+        keys = {tuple(np.asarray(jax.random.key_data(k))) for k in call["key"]}
+        assert len(keys) == len(record["born"])  # every newborn its own key
+        for parent, born in zip(call["inherited"], record["born"], strict=True):
+            if not born["parents"]:
+                assert parent is None  # generation 0
+            else:
+                mother = born["parents"][0]
+                assert parent[1].tolist() == params[mother]
+    darwinian = FakeLearn()
+    evolve.run(
+        config(evolution__mode="darwinian", evolution__generations=2),
+        out.parent / "darwinian",
+        learn_fn=darwinian,
+        log=lambda line: None,
+    )
+    assert all(parent is None for call in darwinian.calls for parent in call["inherited"])
+
+
+def test_a_run_split_by_max_minutes_or_killed_equals_an_uninterrupted_one(whole, tmp_path):
+    out, _ = whole
+    split = tmp_path / "split"
+    calls = 0
+    while not evolve.run(config(), split, max_minutes=0, learn_fn=FakeLearn(), log=print).complete:
+        calls += 1  # max_minutes=0: exactly one generation per call
+        assert len(evolve.read_generations(split)) == calls
+    assert generations(split) == generations(out)
+    killed = tmp_path / "killed"
+    with pytest.raises(KeyboardInterrupt):
+        evolve.run(config(), killed, learn_fn=FakeLearn(crash_at=3), log=print)
+    assert len(evolve.read_generations(killed)) == 2
+    assert evolve.run(config(), killed, learn_fn=FakeLearn(), log=print).ran == 2
+    assert generations(killed) == generations(out)
+
+
+def test_a_directory_takes_only_its_own_config(whole):
+    out, _ = whole
+    with pytest.raises(ExperimentError, match="evolution.offspring"):
+        evolve.run(config(evolution__offspring=5), out, learn_fn=FakeLearn())
+    (out / evolve.GENERATIONS / "gen-0001.json").rename(out / "moved.json")
+    try:
+        with pytest.raises(ExperimentError, match="generation 1 is missing"):
+            evolve.read_generations(out)
+    finally:
+        (out / "moved.json").rename(out / evolve.GENERATIONS / "gen-0001.json")
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"evolution__mode": "baldwinian"}, "small.toml: evolution.mode must be one of"),
+        ({"evolution__population": 0}, "small.toml: evolution.population must be an integer"),
+        ({"evolution__crossover": 1.5}, "small.toml: evolution.crossover must be a number"),
+        ({"evolution__elite": 1}, r"unknown key\(s\) in \[evolution\]: \['elite'\]"),
+        ({"learning__learner": "pso"}, "learning.learner: unknown learner 'pso'"),
+        ({"learning__budget": 20}, r"\[learners.revde\] / budget: budget 20 is smaller"),
+        ({"learning__trial_seconds": 0.3}, "multiple of the control period"),
+        ({"learners__revde": {"F": 5.0}}, "F must be in"),
+        ({"simulation__timestep": "fast"}, "small.toml"),
+        ({"engine__checkpoint_every": 2}, r"\[engine\] takes only lane_growth and max_waste"),
+    ],
+)
+def test_config_mistakes_name_the_file_and_key(changes, message):
+    with pytest.raises(ConfigError, match=message):
+        config(**changes)
+
+
+def test_budget_zero_is_one_trial_of_the_starting_controller():
+    cfg = config(learning__budget=0, learners__revde={"init_size": 50})
+    assert cfg.learning() == ("random", 1, {})
+    assert cfg.to_dict()["learners"] == {"revde": {"init_size": 50}}
+    with pytest.raises(ConfigError, match=r"missing \[learning\]"):
+        evolve.from_dict({"evolution": SMALL["evolution"]}, "small.toml")
+
+
+def test_the_report_shows_several_runs(whole, tmp_path):
+    out, _ = whole
+    other = tmp_path / "baseline"
+    evolve.run(config(learning__budget=0), other, learn_fn=FakeLearn(), log=print)
+    written = evolve_report.write([out, other], tmp_path / "report", best=3)
+    assert all(path.exists() for path in written)
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "whole (lamarckian, revde x 40 trials)" in text
+    assert "baseline (lamarckian, no learning)" in text
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())
+    best = [g["best"] for g in summary["runs"][0]["per_generation"]]
+    assert best == sorted(best)  # (mu + lambda) never loses its best
+    for name in ("fitness", "traits"):
+        assert (tmp_path / "report" / summary["figures"][name]).stat().st_size > 20_000
+
+
+def test_the_quick_config_runs_resumes_and_feeds_suite_select(tmp_path):
+    """The real thing on the CPU: two generations in two calls, then a report and a suite."""
+    out = tmp_path / "quick"
+    script = [sys.executable, str(ROOT / "experiments" / "evolve.py")]
+    first = subprocess.run(
+        [*script, "run", str(QUICK), "--out", str(out), "--max-minutes", "0", "--no-report"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert first.returncode == 0, first.stderr
+    assert "1/2 generations, 1 in this call" in first.stdout and "rerun" in first.stdout
+    second = subprocess.run(
+        [*script, "run", str(QUICK), "--out", str(out)], capture_output=True, text=True, timeout=900
+    )
+    assert second.returncode == 0, second.stderr
+    assert "2/2 generations, 1 in this call" in second.stdout and "complete" in second.stdout
+    records = evolve.read_generations(out)
+    for record in records:
+        for born in record["born"]:
+            assert len(born["curve"]) == 12 and born["curve"][-1] == born["fitness"]
+            assert born["fitness"] > 0
+    summary = json.loads((out / "report" / "summary.json").read_text())
+    assert summary["runs"][0]["generations"] == 2
+    chosen = subprocess.run(
+        [sys.executable, "-m", "lsevo.cli", "suite", "select", str(out), "--n", "2", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert chosen.returncode == 0, chosen.stderr
+    bodies = {b["body"] for b in records[-1]["born"] + records[0]["born"]}
+    assert {row["body"] for row in json.loads(chosen.stdout)["selected"]} <= bodies

@@ -1,0 +1,119 @@
+"""lsevo.learn: a mixed batch learns as each body alone; inheritance by hinge identity."""
+
+import jax
+import numpy as np
+import pytest
+
+import lsevo
+from lsevo import cpg, evolution
+from lsevo.body import Module, hinge_paths, parse
+from lsevo.lifetime import body_keys, inherit
+
+SMALL = parse("core{front: H}")
+OTHER = parse("core{front: H[B], left: H(90)}")
+# RevDE asking 6 rows at each of its 2 generations: one lane count, one compilation per batch.
+QUICK = {
+    "learner": "revde",
+    "budget": 12,
+    "trial_seconds": 0.25,
+    "settings": {"num_parents": 2, "init_size": 6},
+}
+
+
+def couplings(body, params) -> dict:
+    """The CPG's weights by hinge identity, read off the system matrix M (independent of the
+    parameter layout): w_xy per hinge path, and the x_a -> x_b coupling per ordered path pair."""
+    net = cpg.network(body)
+    m = np.asarray(cpg.system_matrix(cpg.wiring(net), np.asarray(params, np.float32)))
+    paths, n = hinge_paths(body), net.num_hinges
+    found = {("w_xy", p): m[n + i, i] for i, p in enumerate(paths)}
+    for i, j in net.pairs:
+        found[(paths[i], paths[j])] = m[j, i]  # row: receiving oscillator
+        found[(paths[j], paths[i])] = m[i, j]
+    return found
+
+
+def test_inheritance_keeps_every_shared_weight_even_when_the_hinge_order_changes():
+    parent = parse("core{front: H[B{front: H, left: H(90)}], back: H(90)[H], left: H[B{right: H}]}")
+    params = np.random.default_rng(0).uniform(size=cpg.network(parent).num_params)
+    rng = np.random.default_rng(3)
+    limits = evolution.Limits(max_modules=20)
+    children = [evolution.swap_subtrees(parent, rng, limits) for _ in range(5)]
+    children += [
+        evolution.add_module(parent, rng, limits),
+        evolution.remove_subtree(parent, rng, limits),
+        Module("core", 0, tuple(reversed(parent.children))),  # the same body, written backwards
+    ]
+    flipped = 0
+    for child in children:
+        x = inherit(parent, params, child)
+        assert x.shape == (cpg.network(child).num_params,)
+        known = couplings(parent, params)
+        mine = couplings(child, np.where(np.isfinite(x), x, 0.5))
+        shared = set(known) & set(mine)
+        for name in shared:
+            assert mine[name] == pytest.approx(known[name], abs=1e-6), name
+        # exactly the weights of what the child has and the parent lacks are unknown
+        child_paths, parent_paths = hinge_paths(child), set(hinge_paths(parent))
+        n = len(child_paths)
+        assert np.isnan(x[:n]).tolist() == [p not in parent_paths for p in child_paths]
+        pairs = cpg.network(child).pairs
+        assert np.isnan(x[n:]).tolist() == [
+            (child_paths[i], child_paths[j]) not in known for i, j in pairs
+        ]
+        order = {p: k for k, p in enumerate(hinge_paths(parent))}
+        flipped += sum(
+            order[child_paths[i]] > order[child_paths[j]]
+            for i, j in pairs
+            if (child_paths[i], child_paths[j]) in known
+        )
+    assert flipped  # some shared connection changed its order: the weight's sign flipped
+    np.testing.assert_array_equal(inherit(parent, params, parent), params)
+
+
+def test_inheritance_checks_the_parents_parameters():
+    with pytest.raises(ValueError, match="shape"):
+        inherit(SMALL, [0.5, 0.5], SMALL)
+
+
+def test_keys_follow_the_body_not_its_place():
+    key = jax.random.key(0)
+    a, b, c = body_keys(key, [SMALL, OTHER, SMALL])
+    data = jax.random.key_data
+    assert (data(a) == data(c)).all() and not (data(a) == data(b)).all()
+    own = jax.random.split(key, 3)
+    assert all(
+        (data(k) == data(o)).all() for k, o in zip(body_keys(own, [SMALL] * 3), own, strict=True)
+    )
+    with pytest.raises(ValueError, match="one per body"):
+        body_keys(own, [SMALL])
+    with pytest.raises(TypeError, match="typed PRNG key"):
+        body_keys(jax.random.PRNGKey(0), [SMALL])
+
+
+def test_bad_inputs_are_refused_before_any_simulation():
+    key = jax.random.key(0)
+    with pytest.raises(ValueError, match="no hinges"):
+        lsevo.learn([SMALL, parse("core{front: B}")], key=key, **QUICK)
+    with pytest.raises(ValueError, match="inherited"):
+        lsevo.learn([SMALL], key=key, inherited=[None, None], **QUICK)
+
+
+def test_a_mixed_batch_learns_as_each_body_alone():
+    """One padded batch of two shapes (and a copy) against each body alone: the same trials
+    to float32 rounding (the padded model sums in another order), so the same learning."""
+    key = jax.random.key(7)
+    mixed = lsevo.learn([SMALL, OTHER, SMALL], key=key, **QUICK)
+    alone = [lsevo.learn([body], key=key, **QUICK)[0] for body in (SMALL, OTHER)]
+    for got, want in zip(mixed, [alone[0], alone[1], alone[0]], strict=True):
+        assert got.body == want.body
+        np.testing.assert_array_equal(got.best_params, want.best_params)
+        np.testing.assert_allclose(got.curve, want.curve, rtol=1e-4)
+        assert got.best_fitness == pytest.approx(want.best_fitness, rel=1e-4)
+        assert got.curve.shape == (12,) and np.all(np.diff(got.curve) >= 0)
+        assert got.best_fitness == got.curve[-1]
+    # A child seeded with OTHER's learned controller evaluates it first: its fitness at once.
+    seeded = lsevo.learn(
+        [OTHER], key=jax.random.key(8), inherited=[(OTHER, alone[1].best_params)], **QUICK
+    )[0]
+    assert seeded.curve[0] == pytest.approx(alone[1].best_fitness, rel=1e-5)

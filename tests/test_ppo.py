@@ -1,0 +1,124 @@
+"""PPO through Brax: a short CPU run learns; its results directory resumes and reports."""
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_results import BUDGET, REPETITIONS, ROBOTS, manifest, write_experiment
+
+from lsevo import ppo, results
+from lsevo.cli import main as lsevo
+
+RL = Path(__file__).parent.parent / "experiments" / "rl.py"
+TOML = """
+[experiment]
+robots = ["core{left: H, right: H}"]  # two hinges: cheap to simulate
+repetitions = 1
+budget = 512
+trial_seconds = 1.0
+seed = 0
+
+[ppo]
+num_envs = 16
+unroll_length = 8
+batch_size = 16
+num_minibatches = 2  # 256 steps per update: the first 32 episodes run the initial policy
+num_updates_per_batch = 8
+learning_rate = 1e-2
+policy_hidden = [16, 16]
+value_hidden = [16, 16]
+
+[simulation]
+timestep = 0.025  # 5 physics steps per control period, to keep the CPU run short
+"""
+BEFORE_UPDATE = 32  # episodes before PPO's first update: 256 steps / 8 per episode
+
+
+def _module(path: Path):
+    """experiments/rl.py as a module."""
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[path.stem] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+rl = _module(RL)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """One short PPO run on the CPU, stored by experiments/rl.py: (config file, results)."""
+    root = tmp_path_factory.mktemp("ppo")
+    (root / "ppo.toml").write_text(TOML)
+    assert rl.main([str(root / "ppo.toml"), "--out", str(root / "out")]) == 0
+    return root / "ppo.toml", root / "out"
+
+
+def test_a_short_run_improves_on_the_random_initial_policy(trained):
+    frame, _ = results.load(trained[1])
+    fitness = frame["fitness"].to_numpy()
+    assert list(frame["evaluation"]) == list(range(512)) and not frame["unstable"].any()
+    # Seeds 0 and 1 of this setting gave ratios of 2.1 and 2.0 (CPU, JAX 0.10.2).
+    random_policy, trained_policy = fitness[:BEFORE_UPDATE], fitness[-2 * BEFORE_UPDATE :]
+    assert trained_policy.mean() > 1.5 * random_policy.mean()
+
+
+def test_a_rerun_skips_the_stored_run(trained, capsys):
+    config, out = trained
+    capsys.readouterr()
+    assert rl.main([str(config), "--out", str(out)]) == 0
+    assert " 1/1 " in capsys.readouterr().out  # the stored run, not run again
+    summary = json.loads(
+        (out / rl.RUNS / f"{rl.part(rl.load(config).robots[0], 0)}.json").read_text()
+    )
+    assert summary["wall_s"] > 0 and np.isfinite(summary["final_speed"])
+
+
+def test_a_spent_time_budget_starts_no_run(trained, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert rl.main([str(trained[0]), "--out", str(out), "--max-minutes", "0"]) == 0
+    assert "rerun to resume" in capsys.readouterr().err
+    assert (out / results.MANIFEST).exists() and not results.parts(out)
+
+
+def test_ppo_results_report_beside_the_cpg_learners(tmp_path, capsys):
+    write_experiment(tmp_path / "cpg", manifest_=manifest())
+    cfg = rl.Config(ROBOTS, REPETITIONS, BUDGET, 60.0, seed=1)
+    rl.open_results(cfg, tmp_path / "ppo")
+    rng = np.random.default_rng(0)
+    for robot in ROBOTS:
+        for repetition in range(REPETITIONS):
+            run = ppo.Run(rng.uniform(0, 5, BUDGET), 1.0, None)
+            name = rl.part(robot, repetition)
+            results.write_evaluations(
+                tmp_path / "ppo", ppo.evaluations(run, robot, repetition), name
+            )
+    dirs = [tmp_path / "cpg", tmp_path / "ppo"]
+    assert lsevo(["report", *map(str, dirs), "--out", str(tmp_path / "report")]) == 0
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert list(summary["learners"]) == ["bo", "nipes", "revde", "ppo"]
+    assert summary["progress"]["status"] == "complete"
+    assert summary["learners"]["ppo"]["runs"] == len(ROBOTS) * REPETITIONS
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"num_envs": 12}, "multiple of num_envs"),
+        ({"num_envs": 64, "batch_size": 64}, "fill waves"),
+        ({"unroll_length": 7}, "whole number of PPO updates"),
+    ],
+)
+def test_a_budget_that_does_not_split_is_refused(change, message):
+    with pytest.raises(ValueError, match=message):
+        ppo.PPOConfig.from_dict({"num_envs": 16, "batch_size": 16} | change).check(16 * 10, 8)
+
+
+def test_unknown_ppo_settings_are_named():
+    with pytest.raises(ValueError, match="unknown PPO setting"):
+        ppo.PPOConfig.from_dict({"learning_rat": 1e-3})
