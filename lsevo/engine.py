@@ -130,16 +130,6 @@ def _barrier() -> None:
         client.wait_at_barrier(f"lsevo-{next(_barriers)}", _BARRIER_TIMEOUT_MS)
 
 
-def _synced(fn: Any, *args: Any) -> Any:
-    """Call the jitted `fn`; across processes, compile first and meet at a barrier, so that
-    no process waits inside the program's collectives while another one compiles."""
-    if jax.process_count() == 1:
-        return fn(*args)
-    compiled = fn.lower(*args).compile()
-    _barrier()
-    return compiled(*args)
-
-
 def to_host(tree: Any) -> Any:
     """A numpy copy of a pytree of arrays (PRNG keys as their key data), gathered from every
     process where the arrays span several (jax.distributed)."""
@@ -242,6 +232,7 @@ class Engine:
         self.mesh = Mesh(np.array(jax.devices()), ("runs",))
         self.ask = jax.jit(self._ask_all)
         self._tell = {}
+        self._compiled: dict[Any, Any] = {}  # executables per call signature (jax.distributed)
 
     def _sharding(self, size: int) -> NamedSharding:
         """Split a leading axis of `size` over the devices where it divides evenly."""
@@ -350,16 +341,29 @@ class Engine:
             for g, state, x, mask, f in zip(self.groups, states, xs, masks, fitness, strict=True)
         ]
 
+    def _synced(self, fn: Any, *args: Any) -> Any:
+        """Call the jitted `fn`; across processes, compile first (once per signature) and meet
+        at a barrier, so that no process waits inside the program's collectives while another
+        one compiles."""
+        if jax.process_count() == 1:
+            return fn(*args)
+        leaves, tree = jax.tree.flatten(args)
+        key = (fn, tree, tuple((x.shape, str(x.dtype), x.sharding) for x in leaves))
+        if key not in self._compiled:
+            self._compiled[key] = fn.lower(*args).compile()
+        _barrier()
+        return self._compiled[key](*args)
+
     def tick(self, states: list[Any], tick: int):
         """One ask / simulate / tell round: (states, rows of this tick as a DataFrame)."""
         used = to_host([s.progress.used for s in states])
-        xs, masks, asked_states, counts = _synced(self.ask, states, jnp.int32(tick))
+        xs, masks, asked_states, counts = self._synced(self.ask, states, jnp.int32(tick))
         lanes = tuple(lane_count(int(c), self.cfg.lane_growth) for c in to_host(counts))
         if lanes not in self._tell:
             self._tell[lanes] = jax.jit(
                 lambda st, x, m, la=lanes: self._simulate_tell(la, st, x, m)
             )
-        states, fitness = _synced(self._tell[lanes], asked_states, xs, masks)
+        states, fitness = self._synced(self._tell[lanes], asked_states, xs, masks)
         rows = self._rows(used, *to_host((xs, masks, fitness)))
         return states, rows, lanes
 
