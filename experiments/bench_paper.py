@@ -41,7 +41,7 @@ from lsevo import batch, config, cpg, experiment
 from lsevo.cli import enable_compilation_cache
 from lsevo.engine import Engine, lane_count
 from lsevo.model import mj_model
-from lsevo.trial import num_periods, setpoints, step_c
+from lsevo.trial import batch_setpoints, num_periods, step_c
 
 ROOT = Path(__file__).parent
 
@@ -102,8 +102,7 @@ def _lane_controls(
     sets = []
     for r, net in enumerate(nets):
         params = jax.random.uniform(jax.random.key(r), (per_robot, net.num_params))
-        run = jax.jit(jax.vmap(lambda p, net=net: setpoints(net, padded.cfg, periods, p)))
-        sets.append(np.asarray(run(params))[:, :steps])
+        sets.append(batch_setpoints(net, padded.cfg, periods, params)[:, :steps])
     controls = batch.pad_hinges(sets, padded.max_hinges)  # (robots, per_robot, steps, width)
     lane = np.arange(lanes)
     return controls[lane % len(nets), lane // len(nets)], (lane % len(nets)).astype(np.int32)
@@ -168,8 +167,7 @@ def cpu_baseline(engine: Engine, trials: int, seconds: float) -> dict:
         for body in sim.batch.bodies:
             net = cpg.network(body, engine.cfg.neighbours)
             params = jax.random.uniform(jax.random.key(0), (trials, net.num_params))
-            run = jax.jit(jax.vmap(lambda p, net=net: setpoints(net, cfg, periods, p)))
-            controls = np.asarray(run(params), np.float64)
+            controls = batch_setpoints(net, cfg, periods, params).astype(np.float64)
             model = mj_model(body, cfg)
             t0 = time.perf_counter()
             step_c(model, controls, threads)

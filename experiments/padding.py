@@ -34,7 +34,7 @@ import numpy as np
 
 from lsevo import batch, cpg, robots
 from lsevo.model import SimConfig
-from lsevo.trial import num_periods, setpoints
+from lsevo.trial import batch_setpoints, num_periods
 
 TOLERANCE = 1e-4  # m and rad: the bound on trajectories
 FITNESS_TOLERANCE = 0.01  # relative: the bound on fitness
@@ -70,8 +70,7 @@ def _controls(
     for r, name in enumerate(names):
         net = cpg.network(robots.load(name))
         params = jax.random.uniform(jax.random.key(seed + r), (trials, net.num_params), dtype)
-        run = jax.jit(jax.vmap(lambda p, net=net: setpoints(net, cfg, periods, p)))
-        u = np.asarray(run(params))
+        u = batch_setpoints(net, cfg, periods, params)
         out.append(np.concatenate([u, u + nudge]))
     return out
 

@@ -27,21 +27,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import re
 import sys
 import time
-import tomllib
 import zlib
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
-from lsevo import ppo, results, robots
+from lsevo import config, experiment, ppo, results, robots
 from lsevo.cli import enable_compilation_cache
 from lsevo.engine import RunId, run_key
 from lsevo.envs import RobotEnv
@@ -49,7 +46,6 @@ from lsevo.model import SimConfig
 from lsevo.trial import num_periods
 
 RUNS = "runs"
-VERSIONS = ("lsevo", "jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "numpy")
 
 
 @dataclass(frozen=True)
@@ -66,9 +62,7 @@ class Config:
 
     @property
     def sim(self) -> SimConfig:
-        return SimConfig(
-            **{k: tuple(v) if isinstance(v, list) else v for k, v in self.simulation.items()}
-        )
+        return config.sim_config(self.simulation)
 
     def to_dict(self) -> dict[str, Any]:
         """The manifest's config: the engine's layout, so `lsevo report` merges the two."""
@@ -88,7 +82,7 @@ class Config:
 
 def load(path: str | Path) -> Config:
     """Read and check the TOML file; ValueError naming the file and what is wrong."""
-    data = tomllib.loads(Path(path).read_text())
+    data = config.read_toml(path)
     exp = data.get("experiment", {})
     unknown = (set(data) - {"experiment", "ppo", "simulation"}) | (
         set(exp) - {"robots", "repetitions", "budget", "trial_seconds", "seed"}
@@ -121,28 +115,11 @@ def load(path: str | Path) -> Config:
     return cfg
 
 
-def manifest(cfg: Config) -> dict[str, Any]:
-    """The results directory's manifest: config, package versions, device, time."""
-    versions = {}
-    for name in VERSIONS:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            continue
-    return {
-        "config": cfg.to_dict(),
-        "versions": versions,
-        "python": platform.python_version(),
-        "device": [str(d) for d in jax.devices()],
-        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-    }
-
-
 def open_results(cfg: Config, out: Path) -> None:
     """Create `out` with its manifest, or check that it holds this experiment."""
     path = out / results.MANIFEST
     if not path.exists():
-        results.write_manifest(out, manifest(cfg))
+        results.write_manifest(out, experiment.manifest(cfg))
         return
     old = json.loads(path.read_text())["config"]
     if old != json.loads(json.dumps(cfg.to_dict())):
@@ -224,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = load(args.config)
         open_results(cfg, out)
-    except (OSError, ValueError) as e:  # tomllib.TOMLDecodeError is a ValueError
+    except (OSError, ValueError) as e:  # config.ConfigError is a ValueError
         print(f"rl.py: error: {e}", file=sys.stderr)
         return 2
     runs = [(robot, r) for robot in cfg.robots for r in range(cfg.repetitions)][shard::shards]

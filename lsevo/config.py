@@ -62,9 +62,7 @@ class ExperimentConfig:
 
     @property
     def sim(self) -> SimConfig:
-        return SimConfig(
-            **{k: tuple(v) if isinstance(v, list) else v for k, v in self.simulation.items()}
-        )
+        return sim_config(self.simulation)
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML structure back, as plain data (for the manifest and resume checks)."""
@@ -86,6 +84,11 @@ class ExperimentConfig:
                 "max_waste": waste_to_data(self.max_waste),
             },
         }
+
+
+def sim_config(simulation: dict[str, Any]) -> SimConfig:
+    """SimConfig from a [simulation] table (TOML arrays become tuples)."""
+    return SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in simulation.items()})
 
 
 def waste_to_data(max_waste: float) -> float | str:
@@ -215,13 +218,17 @@ def _check_buildable(cfg: ExperimentConfig, where: str) -> None:
             raise ConfigError(f"{where}: [learners.{name}] / budget: {e}") from e
 
 
-def load(path: str | Path) -> ExperimentConfig:
-    """Read and check an experiment TOML file."""
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file's contents; ConfigError if it cannot be read or is not TOML."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except OSError as e:
         raise ConfigError(f"cannot read {path}: {e.strerror or e}") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from e
-    return from_dict(data, str(path))
+
+
+def load(path: str | Path) -> ExperimentConfig:
+    """Read and check an experiment TOML file."""
+    return from_dict(read_toml(path), str(path))

@@ -50,7 +50,6 @@ import json
 import math
 import sys
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -226,14 +225,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> EvolveConfig:
 
 def load(path: str | Path) -> EvolveConfig:
     """Read and check an evolution TOML file."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise ConfigError(f"cannot read {path}: {e.strerror or e}") from e
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from e
-    return from_dict(data, str(path))
+    return from_dict(config.read_toml(path), str(path))
 
 
 # --- the results directory ----------------------------------------------------------------

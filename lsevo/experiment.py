@@ -76,7 +76,7 @@ def _git_commit() -> str | None:
 
 
 def _versions() -> dict[str, str]:
-    names = ("lsevo", "jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")
+    names = ("lsevo", "jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", "optax", "brax", "flax")
     found = {}
     for name in names:
         try:

@@ -155,6 +155,14 @@ def setpoints(net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array)
     return jax.lax.scan(physics, jnp.zeros(net.num_hinges, params.dtype), per_step)[1]
 
 
+def batch_setpoints(
+    net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array
+) -> np.ndarray:
+    """`setpoints` of a batch of controllers (B, d): (B, periods * substeps, n) on the host,
+    the precomputed controls of MuJoCo C and of bare MJX stepping."""
+    return np.asarray(jax.jit(jax.vmap(lambda p: setpoints(net, cfg, periods, p)))(params))
+
+
 def rollout_c(
     body: Module,
     params: np.ndarray,
@@ -173,9 +181,7 @@ def rollout_c(
     _check_params(params, net)
     periods = num_periods(seconds, cfg)
     model = mj_model(body, cfg)
-    controls = np.asarray(
-        jax.jit(jax.vmap(lambda p: setpoints(net, cfg, periods, p)))(params), dtype=np.float64
-    )
+    controls = batch_setpoints(net, cfg, periods, params).astype(np.float64)
     states = step_c(model, controls, threads)
     # Full-physics state: time, then qpos (free joint first: x, y, z, quaternion, hinges).
     finite = np.isfinite(states).all(axis=(1, 2))
