@@ -29,17 +29,21 @@ def manifest(robots=ROBOTS, **changes) -> dict:
     return {"config": {"experiment": experiment | changes, "sim": {"dt": 0.005}}}
 
 
-def evaluations(robots=ROBOTS, learners=LEARNERS, seed=0) -> pd.DataFrame:
-    """Complete runs that climb towards a learner- and robot-specific speed, a few unstable."""
+def evaluations(
+    robots=ROBOTS, learners=LEARNERS, seed=0, repetitions=REPETITIONS, budget=BUDGET
+) -> pd.DataFrame:
+    """Complete runs that climb towards a learner- and robot-specific speed, a few unstable
+    (a learner without a LEVEL gets a random one, 2.5 to 10 cm/s)."""
     rng = np.random.default_rng(seed)
-    steps = np.arange(BUDGET)
+    steps = np.arange(budget)
     frames = []
     for learner in learners:
         for robot in robots:
-            speed = LEVEL[learner] * rng.uniform(0.8, 1.2)
-            for repetition in range(REPETITIONS):
-                fitness = speed * (1 - np.exp(-(steps + 1) / 5)) * rng.uniform(0.5, 1, BUDGET)
-                unstable = rng.random(BUDGET) < 0.05
+            level = LEVEL[learner] if learner in LEVEL else rng.uniform(2.5, 10.0)
+            speed = level * rng.uniform(0.8, 1.2)
+            for repetition in range(repetitions):
+                fitness = speed * (1 - np.exp(-(steps + 1) / 5)) * rng.uniform(0.5, 1, budget)
+                unstable = rng.random(budget) < 0.05
                 frames.append(
                     pd.DataFrame(
                         {
@@ -49,7 +53,7 @@ def evaluations(robots=ROBOTS, learners=LEARNERS, seed=0) -> pd.DataFrame:
                             "evaluation": steps,
                             "fitness": np.where(unstable, np.nan, fitness),
                             "unstable": unstable,
-                            "params": [list(rng.random(3))] * BUDGET,
+                            "params": [list(rng.random(3))] * budget,
                         }
                     )
                 )
