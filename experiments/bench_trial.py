@@ -1,9 +1,11 @@
 """Trial throughput: simulated seconds per wall second against batch size, MJX beside MuJoCo C.
 
-    python experiments/bench_trial.py --robot spider --batches 1,64,512,4096 --out bench.json
+    python experiments/bench_trial.py --robot spider --batches 1,64,512,4096 --out bench.json \
+        [--setting 'integrator = "implicitfast"' ...]
 
 MJX runs the jitted, vmapped trial (compile time reported apart); MuJoCo C steps the same model
-with the same controls (`mujoco.rollout`) on one core and on every core of this machine.
+with the same controls (`mujoco.rollout`) on one core and on every core of this machine. Each
+`--setting` (SimConfig overrides) is measured the same way after lsevo's default settings.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ import jax
 import numpy as np
 
 from lsevo import robots
+from lsevo.cli import simulation_setting
+from lsevo.config import sim_config
 from lsevo.model import SimConfig
 from lsevo.trial import make_trial, speeds_c
 
@@ -28,16 +32,8 @@ def _timed(fn, *args) -> tuple[float, object]:
     return time.perf_counter() - t0, out
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--robot", default="spider")
-    parser.add_argument("--batches", default="1,64,512,4096")
-    parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--c-trials", type=int, default=32, help="trials for the MuJoCo C runs")
-    parser.add_argument("--out", default=None)
-    args = parser.parse_args()
-
-    body, cfg = robots.load(args.robot), SimConfig()
+def measure(body, cfg: SimConfig, args: argparse.Namespace) -> list[dict]:
+    """MJX at every batch size, then MuJoCo C on one and on every core, under `cfg`."""
     trial = make_trial(body, cfg, args.seconds)
     d = trial.network.num_params
     rows = []
@@ -56,7 +52,6 @@ def main() -> None:
                 "unstable": int(np.isnan(np.asarray(speeds)).sum()),
             }
         )
-        print(rows[-1], flush=True)
     params = np.asarray(jax.random.uniform(jax.random.key(0), (args.c_trials, d)))
     for threads in sorted({1, os.cpu_count() or 1}):
         wall, _ = _timed(
@@ -73,21 +68,47 @@ def main() -> None:
                 "unstable": 0,
             }
         )
-        print(rows[-1], flush=True)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default="spider")
+    parser.add_argument("--batches", default="1,64,512,4096")
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--c-trials", type=int, default=32, help="trials for the MuJoCo C runs")
+    parser.add_argument(
+        "--setting",
+        dest="settings",
+        type=simulation_setting,
+        action="append",
+        default=[],
+        help="SimConfig overrides measured beside the default, e.g. 'integrator = \"Euler\"'",
+    )
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+
+    body = robots.load(args.robot)
+    rows = []
+    for changes in [{}, *args.settings]:
+        label = ", ".join(f"{k} = {v}" for k, v in changes.items()) or "default"
+        for row in measure(body, sim_config(changes), args):
+            rows.append({"setting": label, **row})
+            print(rows[-1], flush=True)
     meta = {
         "robot": args.robot,
         "seconds": args.seconds,
-        "timestep": cfg.timestep,
         "host": platform.node(),
         "cpu_count": os.cpu_count(),
         "jax": jax.__version__,
     }
-    print(f"\n{args.robot}, {args.seconds:g} s trials, dt {cfg.timestep} s, {meta['jax']}")
-    print("| engine | device | batch | compile (s) | wall (s) | sim s / wall s |")
-    print("|---|---|---|---|---|---|")
+    print(f"\n{args.robot}, {args.seconds:g} s trials, JAX {meta['jax']}")
+    print("| setting | engine | device | batch | compile (s) | wall (s) | sim s / wall s |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['engine']} | {r['device']} | {r['batch']} | {r['compile_s']:.1f} "
+            f"| {r['setting']} | {r['engine']} | {r['device']} | {r['batch']} "
+            f"| {r['compile_s']:.1f} "
             f"| {r['wall_s']:.2f} | {r['sim_s_per_s']:,.0f} |"
         )
     if args.out:

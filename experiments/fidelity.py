@@ -5,6 +5,13 @@ Two phases, so that the MJX part can run on the GPU and the reference on any CPU
     python experiments/fidelity.py select --out selected.json    # GPU: pick, run on MJX
     python experiments/fidelity.py reference selected.json --out docs/fidelity.json
 
+A third phase measures other candidate settings in MuJoCo C on the same controllers, against the
+reference speeds already computed (the time step and integrator are levers of speed, each to be
+checked against fidelity):
+
+    python experiments/fidelity.py settings selected.json docs/fidelity.json \
+        --try 'integrator = "implicitfast"' --try 'integrator = "Euler", timestep = 0.0025'
+
 `select --engine c` picks and runs the controllers in MuJoCo C with the fast settings instead
 (no GPU needed): it measures what the settings cost, apart from MJX.
 
@@ -26,6 +33,8 @@ import numpy as np
 from scipy import stats
 
 from lsevo import cpg, robots
+from lsevo.cli import simulation_setting
+from lsevo.config import sim_config
 from lsevo.model import REFERENCE, SimConfig
 from lsevo.trial import make_trial, speeds_c
 
@@ -129,6 +138,77 @@ def run_reference(args: argparse.Namespace) -> None:
     print(f"\nmedian |relative difference| fast ({engine}) vs reference: {med:.1%}")
 
 
+def forwards_per_second(cfg: SimConfig) -> float:
+    """Forward-dynamics passes per simulated second: RK4 makes 4 a step, the others 1."""
+    return (4 if cfg.integrator == "RK4" else 1) / cfg.timestep
+
+
+def run_settings(args: argparse.Namespace) -> None:
+    """MuJoCo C under each `--try` setting (and the fast default, which must reproduce the
+    reference file's own fast-settings column) on the selected controllers."""
+    with open(args.selected) as f:
+        selected = json.load(f)
+    with open(args.reference) as f:
+        reference = json.load(f)
+    if set(selected["robots"]) != set(reference["robots"]) or (
+        selected["seconds"] != reference["seconds"]
+    ):
+        raise SystemExit(f"{args.selected} and {args.reference} cover different trials")
+    settings = [{}, *args.settings]
+    out = {"seconds": selected["seconds"], "settings": []}
+    for changes in settings:
+        cfg = sim_config(changes)
+        rows, wall, simulated = {}, 0.0, 0.0
+        for name, chosen in selected["robots"].items():
+            params, ref = (
+                np.asarray(chosen["params"]),
+                np.asarray(reference["robots"][name]["reference"]),
+            )
+            t0 = time.perf_counter()
+            speeds = speeds_c(robots.load(name), params, cfg, selected["seconds"])
+            wall += time.perf_counter() - t0
+            simulated += len(params) * selected["seconds"]
+            rows[name] = _summary(ref, speeds) | {"speeds": speeds.tolist()}
+            if not changes and abs(
+                rows[name]["mean"] - reference["robots"][name]["c_fast"]["mean"]
+            ) > 1e-9 * abs(rows[name]["mean"]):
+                raise SystemExit(
+                    f"{name}: the default settings do not reproduce {args.reference}'s fast "
+                    f"column; the controllers of {args.selected} are not the ones it measured"
+                )
+        med = float(np.median([abs(r["rel_diff"]) for r in rows.values()]))
+        out["settings"].append(
+            {
+                "changes": changes,
+                "forwards_per_s": forwards_per_second(cfg),
+                "c_sim_s_per_s": simulated / wall,
+                "median_abs_rel_diff": med,
+                "min_spearman": min(r["spearman"] for r in rows.values()),
+                "unstable": sum(r["unstable"] for r in rows.values()),
+                "robots": rows,
+            }
+        )
+        label = ", ".join(f"{k} = {v}" for k, v in changes.items()) or "default"
+        print(f"{label}: median |diff| {med:.1%} ({wall:.0f} s)", flush=True)
+        with open(args.out, "w") as f:  # after every setting
+            json.dump(out, f, indent=1)
+    names = list(selected["robots"])
+    print(
+        "\n| setting | forward passes / sim s | MuJoCo C sim s / s | "
+        + " | ".join(names)
+        + " | median abs diff | min Spearman | unstable |"
+    )
+    print("|---" * (len(names) + 6) + "|")
+    for row in out["settings"]:
+        label = ", ".join(f"{k} = {v}" for k, v in row["changes"].items()) or "default"
+        diffs = " | ".join(f"{row['robots'][n]['rel_diff']:+.1%}" for n in names)
+        print(
+            f"| {label} | {row['forwards_per_s']:.0f} | {row['c_sim_s_per_s']:.0f} | {diffs} "
+            f"| {row['median_abs_rel_diff']:.1%} | {row['min_spearman']:.2f} "
+            f"| {row['unstable']} |"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="phase", required=True)
@@ -146,6 +226,12 @@ def main() -> None:
     p.add_argument("selected", help="output of the select phase")
     p.add_argument("--out", required=True)
     p.set_defaults(func=run_reference)
+    p = sub.add_parser("settings", help="other settings in MuJoCo C against the reference")
+    p.add_argument("selected", help="output of the select phase")
+    p.add_argument("reference", help="output of the reference phase on the same controllers")
+    p.add_argument("--try", dest="settings", type=simulation_setting, action="append", default=[])
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=run_settings)
     args = parser.parse_args()
     args.func(args)
 

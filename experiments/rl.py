@@ -115,17 +115,6 @@ def load(path: str | Path) -> Config:
     return cfg
 
 
-def open_results(cfg: Config, out: Path) -> None:
-    """Create `out` with its manifest, or check that it holds this experiment."""
-    path = out / results.MANIFEST
-    if not path.exists():
-        results.write_manifest(out, experiment.manifest(cfg))
-        return
-    old = json.loads(path.read_text())["config"]
-    if old != json.loads(json.dumps(cfg.to_dict())):
-        raise ValueError(f"{out} holds another experiment's results; use another --out")
-
-
 def part(robot: str, repetition: int) -> str:
     """The run's file name: the robot's name where it is a plain one, else a hash of it."""
     plain = re.fullmatch(r"[A-Za-z0-9]+", robot)
@@ -200,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     try:
         cfg = load(args.config)
-        open_results(cfg, out)
+        experiment.open_directory(cfg, out)
     except (OSError, ValueError) as e:  # config.ConfigError is a ValueError
         print(f"rl.py: error: {e}", file=sys.stderr)
         return 2

@@ -433,6 +433,17 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def simulation_setting(text: str) -> dict:
+    """An argparse type: SimConfig overrides as the fields of a TOML inline table, for the
+    benchmark scripts' repeatable setting options (`integrator = "Euler", timestep = 0.0025`)."""
+    from lsevo.config import ConfigError, simulation_changes
+
+    try:
+        return simulation_changes(text)
+    except ConfigError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def enable_compilation_cache() -> None:
     """Keep compiled rollouts across processes (a resume or a rerun then starts in seconds)."""
     import jax

@@ -91,6 +91,17 @@ def sim_config(simulation: dict[str, Any]) -> SimConfig:
     return SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in simulation.items()})
 
 
+def simulation_changes(text: str) -> dict[str, Any]:
+    """Overrides of SimConfig written as the fields of a TOML inline table, as on a command
+    line (`integrator = "Euler", timestep = 0.0025`); ConfigError naming the text."""
+    try:
+        changes = tomllib.loads(f"simulation = {{{text}}}")["simulation"]
+        sim_config(changes)
+    except (tomllib.TOMLDecodeError, TypeError, ValueError) as e:
+        raise ConfigError(f"simulation setting {text!r}: {e}") from None
+    return changes
+
+
 def waste_to_data(max_waste: float) -> float | str:
     """engine.max_waste as plain data for JSON manifests, which have no infinity: "inf"."""
     return "inf" if max_waste == float("inf") else max_waste

@@ -107,28 +107,34 @@ def manifest(cfg: Configured) -> dict[str, Any]:
 def open_directory(
     cfg: Configured, out: Path, write: Callable[[Path, dict], Any] = results.write_manifest
 ) -> None:
-    """Create DIR with its manifest (by `write`), or check that an existing DIR holds `cfg`."""
-    if (out / results.MANIFEST).exists():
-        try:
-            old = json.loads((out / results.MANIFEST).read_text())["config"]
-        except (OSError, ValueError, KeyError) as e:
-            raise ExperimentError(f"{out / results.MANIFEST} is unreadable: {e}") from e
-        new = json.loads(json.dumps(cfg.to_dict()))
-        if old != new:
-            diff = sorted(
-                f"{s}.{k}"
-                for s in set(old) | set(new)
-                for k in set(old.get(s, {})) | set(new.get(s, {}))
-                if old.get(s, {}).get(k) != new.get(s, {}).get(k)
-            )
-            raise ExperimentError(
-                f"{out} holds an experiment made with a different config "
-                f"(differs in {', '.join(diff)}); use another --out"
-            )
-        return
-    if out.exists() and any(out.iterdir()):
-        raise ExperimentError(f"{out} exists, is not empty and has no {results.MANIFEST}")
-    write(out, manifest(cfg))
+    """Create DIR with its manifest (by `write`), or check that an existing DIR holds `cfg`.
+
+    Processes that start on one DIR together (shards) may all write the manifest: it is
+    written atomically, each one the same config."""
+    path = out / results.MANIFEST
+    if not path.exists():
+        others = [p for p in out.iterdir() if p.name != path.name] if out.exists() else []
+        if not others:
+            write(out, manifest(cfg))
+            return
+        if not path.exists():  # not written in the meantime by a process beside this one
+            raise ExperimentError(f"{out} exists, is not empty and has no {results.MANIFEST}")
+    try:
+        old = json.loads(path.read_text())["config"]
+    except (OSError, ValueError, KeyError) as e:
+        raise ExperimentError(f"{path} is unreadable: {e}") from e
+    new = json.loads(json.dumps(cfg.to_dict()))
+    if old != new:
+        diff = sorted(
+            f"{s}.{k}"
+            for s in set(old) | set(new)
+            for k in set(old.get(s, {})) | set(new.get(s, {}))
+            if old.get(s, {}).get(k) != new.get(s, {}).get(k)
+        )
+        raise ExperimentError(
+            f"{out} holds an experiment made with a different config "
+            f"(differs in {', '.join(diff)}); use another --out"
+        )
 
 
 def _save_state(out: Path, tick: int, states: list[Any], parts: list[str]) -> None:

@@ -44,7 +44,9 @@ class SimConfig:
     """Physics and servo settings of a trial; the defaults are lsevo's fast MJX settings."""
 
     timestep: float = 0.005
-    integrator: str = "RK4"  # "RK4" | "Euler" | "implicitfast"
+    # implicitfast: one forward pass a step (RK4 makes four) and, at 5 ms, as close to the
+    # reference as RK4 (docs/fidelity.md, "Time step and integrator")
+    integrator: str = "implicitfast"  # "implicitfast" | "RK4" | "Euler"
     solver: str = "Newton"
     iterations: int = 4
     ls_iterations: int = 8
@@ -89,6 +91,7 @@ class SimConfig:
 # MuJoCo's C simulator at 1 ms with RK4, full box geometry and every contact: the reference.
 REFERENCE = SimConfig(
     timestep=0.001,
+    integrator="RK4",
     collision="boxes",
     self_collision=True,
     frames_collide=True,

@@ -15,6 +15,7 @@ Every decision is kept in the returned :class:`Comparison` so that a report can 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations
@@ -94,10 +95,16 @@ def _between_within(samples: list[np.ndarray]) -> tuple[int, int]:
 
 
 def _levene(samples: list[np.ndarray], center: Center) -> Test:
-    """Levene's test (Brown-Forsythe with center='median')."""
-    result = stats.levene(*samples, center=center)
+    """Levene's test (Brown-Forsythe with center='median'). Undefined (NaN, never
+    significant) when no group's deviations from its centre vary, as with two values a group:
+    scipy would divide by zero and report p = 0."""
     name = "brown-forsythe" if center == "median" else "levene"
-    return Test(name, float(result.statistic), float(result.pvalue), _between_within(samples))
+    df = _between_within(samples)
+    centre = np.median if center == "median" else np.mean
+    if all(np.ptp(np.abs(s - centre(s))) == 0 for s in samples):
+        return Test(name, math.nan, math.nan, df)
+    result = stats.levene(*samples, center=center)
+    return Test(name, float(result.statistic), float(result.pvalue), df)
 
 
 def _posthoc(
@@ -192,7 +199,7 @@ def compare_variances(
     """Levene / Brown-Forsythe test of equal variances across the groups, with post-hoc tests."""
     clean = _groups(groups, measure)
     test = _levene(list(clean.values()), center)
-    significant = test.p_value <= alpha
+    significant, undefined = test.p_value <= alpha, math.isnan(test.p_value)
 
     def pair_test(a: np.ndarray, b: np.ndarray) -> Test:
         return _levene([a, b], center)
@@ -204,7 +211,8 @@ def compare_variances(
         normality={},
         equal_variance=None,
         reason=f"variances compared by {test.name} (Levene, center = {center}), "
-        f"pairwise {test.name} post hoc",
+        f"pairwise {test.name} post hoc"
+        + ("; undefined: no group's deviations from its centre vary" if undefined else ""),
         test=test,
         significant=significant,
         posthoc=_posthoc(clean, pair_test, alpha) if significant else (),

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lsevo import config, experiment
+from lsevo import config, experiment, results
 from lsevo.engine import Engine, RunId, lane_count, run_key
 
 TINY = """
@@ -179,6 +179,35 @@ def test_a_directory_made_with_another_config_is_refused(tiny, uninterrupted, tm
     assert proc.wait(timeout=300) == 2
     err = proc.stderr.read()
     assert "different config" in err and "experiment.seed" in err and "Traceback" not in err
+
+
+def test_open_directory_creates_checks_and_tolerates_a_shard_beside_it(tmp_path, monkeypatch):
+    cfg = config.from_dict({"experiment": MINIMAL})
+    fresh = tmp_path / "fresh"
+    experiment.open_directory(cfg, fresh)
+    experiment.open_directory(cfg, fresh)  # the same config again: resumes
+    other = config.from_dict({"experiment": MINIMAL | {"seed": 9}})
+    with pytest.raises(experiment.ExperimentError, match="experiment.seed"):
+        experiment.open_directory(other, fresh)
+    (tmp_path / "full" / "x").mkdir(parents=True)
+    with pytest.raises(experiment.ExperimentError, match="has no manifest.json"):
+        experiment.open_directory(cfg, tmp_path / "full")
+    # A shard beside this process writes the manifest and its first part while this one
+    # lists the directory: the directory holds this experiment, so it is taken.
+    shared = tmp_path / "shared"
+    listing = Path.iterdir
+
+    def shard_writes_first(path):
+        if path == shared and not (shared / "manifest.json").exists():
+            results.write_manifest(shared, experiment.manifest(cfg))
+            (shared / "evaluations").mkdir()
+        return listing(path)
+
+    shared.mkdir()
+    monkeypatch.setattr(Path, "iterdir", shard_writes_first)
+    experiment.open_directory(cfg, shared)
+    with pytest.raises(experiment.ExperimentError, match="experiment.seed"):
+        experiment.open_directory(other, shared)
 
 
 @pytest.mark.parametrize(

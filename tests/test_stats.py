@@ -80,6 +80,19 @@ def test_too_small_groups_are_a_value_error():
         stats.compare_variances({"bo": [1.0, 2.0, 3.0]})
 
 
+def test_variances_of_two_values_a_group_are_undefined_not_different():
+    # With two values a group, both deviations from the median are equal: Levene's W divides
+    # by zero (scipy: W = inf, p = 0). It is reported as undefined and never significant.
+    groups = {"bo": [1.0, 3.0], "nipes": [2.0, 12.0], "revde": [5.0, 5.5]}
+    with np.errstate(divide="raise"):
+        result = stats.compare_variances(groups, "ROB-MBF")
+    assert np.isnan(result.test.statistic) and np.isnan(result.test.p_value)
+    assert not result.significant and result.posthoc == ()
+    assert "undefined" in result.reason
+    with np.errstate(divide="ignore"):
+        assert scipy_stats.levene(*groups.values()).pvalue == 0.0  # what scipy alone says
+
+
 def test_compare_variances():
     groups = {"bo": NORMAL, "nipes": 4 * NORMAL, "revde": 1.2 * NORMAL}
     result = stats.compare_variances(groups, "ROB-AES")

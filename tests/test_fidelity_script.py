@@ -1,0 +1,74 @@
+"""Tests of experiments/fidelity.py's MuJoCo C phases on a tiny selection (no MJX compile)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lsevo import robots
+from lsevo.model import SimConfig
+from lsevo.trial import speeds_c
+
+SCRIPT = Path(__file__).parents[1] / "experiments" / "fidelity.py"
+
+
+def fidelity(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, check=False
+    )
+
+
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory):
+    """Paths of a selection of 3 spider controllers (0.5 s trials) and its reference file."""
+    tmp = tmp_path_factory.mktemp("fidelity")
+    selected, reference = tmp / "sel.json", tmp / "ref.json"
+    done = fidelity(
+        *("select", "--engine", "c", "--robots", "spider", "--candidates", "4"),
+        *("--random", "2", "--good", "1", "--seconds", "0.5", "--out", str(selected)),
+    )
+    assert done.returncode == 0, done.stderr
+    done = fidelity("reference", str(selected), "--out", str(reference))
+    assert done.returncode == 0, done.stderr
+    return selected, reference
+
+
+def test_settings_rerun_the_controllers_under_each_setting(measured, tmp_path):
+    selected, reference = measured
+    out = tmp_path / "settings.json"
+    rk4 = ("--try", 'integrator = "RK4"')
+    done = fidelity("settings", str(selected), str(reference), *rk4, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    rows = json.loads(out.read_text())["settings"]
+    assert [row["changes"] for row in rows] == [{}, {"integrator": "RK4"}]
+    assert [row["forwards_per_s"] for row in rows] == [200, 800]  # 1 / 5 ms, 4 / 5 ms
+    params = np.asarray(json.loads(selected.read_text())["robots"]["spider"]["params"])
+    ref = np.asarray(json.loads(reference.read_text())["robots"]["spider"]["reference"])
+    rk4_speeds = speeds_c(robots.load("spider"), params, SimConfig(integrator="RK4"), 0.5)
+    spider = rows[1]["robots"]["spider"]
+    np.testing.assert_allclose(spider["speeds"], rk4_speeds, rtol=1e-12)
+    assert spider["rel_diff"] == pytest.approx((rk4_speeds.mean() - ref.mean()) / ref.mean())
+    assert "| integrator = RK4 | 800 |" in done.stdout
+
+
+def test_settings_refuse_controllers_that_the_reference_did_not_measure(measured, tmp_path):
+    selected, reference = measured
+    other = json.loads(selected.read_text())
+    params = np.asarray(other["robots"]["spider"]["params"])
+    other["robots"]["spider"]["params"] = (1.0 - params).tolist()
+    changed = tmp_path / "changed.json"
+    changed.write_text(json.dumps(other))
+    done = fidelity("settings", str(changed), str(reference), "--out", str(tmp_path / "s.json"))
+    assert done.returncode != 0
+    assert "not the ones it measured" in done.stderr
+
+
+def test_a_malformed_setting_is_named(measured, tmp_path):
+    selected, reference = measured
+    for bad in ("integrator = ", 'integrator = "Verlet"', "colour = 3"):
+        done = fidelity("settings", str(selected), str(reference), "--try", bad, "--out", "x")
+        assert done.returncode == 2
+        assert f"simulation setting {bad!r}" in done.stderr
