@@ -13,6 +13,7 @@ keys, giving results identical to an uninterrupted run. Ctrl-C stops after the c
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import platform
@@ -30,7 +31,7 @@ import jax
 import numpy as np
 
 from lsevo import results
-from lsevo.config import ExperimentConfig
+from lsevo.config import ExperimentConfig, sim_config
 from lsevo.engine import Engine, any_process, is_key, to_host
 
 CHECKPOINT = "checkpoint.json"
@@ -92,10 +93,18 @@ class Configured(Protocol):
     def to_dict(self) -> dict[str, Any]: ...
 
 
+def physics(cfg: Configured) -> dict[str, Any]:
+    """Every SimConfig field the config's trials run with, defaults included, as JSON data: a
+    change of lsevo's defaults must not slip into a resumed experiment."""
+    sim = sim_config(cfg.to_dict().get("simulation", {}))
+    return json.loads(json.dumps(dataclasses.asdict(sim)))
+
+
 def manifest(cfg: Configured) -> dict[str, Any]:
     """A results directory's manifest: the config and where and with what it ran."""
     return {
         "config": cfg.to_dict(),
+        "physics": physics(cfg),
         "versions": _versions(),
         "python": platform.python_version(),
         "device": [str(d) for d in jax.devices()],
@@ -120,7 +129,8 @@ def open_directory(
         if not path.exists():  # not written in the meantime by a process beside this one
             raise ExperimentError(f"{out} exists, is not empty and has no {results.MANIFEST}")
     try:
-        old = json.loads(path.read_text())["config"]
+        stored = json.loads(path.read_text())
+        old = stored["config"]
     except (OSError, ValueError, KeyError) as e:
         raise ExperimentError(f"{path} is unreadable: {e}") from e
     new = json.loads(json.dumps(cfg.to_dict()))
@@ -134,6 +144,15 @@ def open_directory(
         raise ExperimentError(
             f"{out} holds an experiment made with a different config "
             f"(differs in {', '.join(diff)}); use another --out"
+        )
+    then, now = stored.get("physics"), physics(cfg)  # absent in manifests before 2026-12-15
+    if then is not None and then != now:
+        changed = ", ".join(
+            f"{k} {then.get(k)!r} -> {now.get(k)!r}" for k in now if then.get(k) != now.get(k)
+        )
+        raise ExperimentError(
+            f"{out} was made with other physics settings than this lsevo's defaults give "
+            f"({changed}); set them in [simulation] to resume, or use another --out"
         )
 
 

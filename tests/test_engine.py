@@ -192,6 +192,15 @@ def test_open_directory_creates_checks_and_tolerates_a_shard_beside_it(tmp_path,
     (tmp_path / "full" / "x").mkdir(parents=True)
     with pytest.raises(experiment.ExperimentError, match="has no manifest.json"):
         experiment.open_directory(cfg, tmp_path / "full")
+    # A change of lsevo's physics defaults since the directory was made is caught.
+    path = fresh / "manifest.json"
+    made = json.loads(path.read_text())
+    assert made["physics"]["integrator"] == "implicitfast" and made["physics"]["timestep"] == 0.005
+    results.write_manifest(fresh, made | {"physics": made["physics"] | {"integrator": "RK4"}})
+    with pytest.raises(experiment.ExperimentError, match="integrator 'RK4' -> 'implicitfast'"):
+        experiment.open_directory(cfg, fresh)
+    results.write_manifest(fresh, {k: v for k, v in made.items() if k != "physics"})
+    experiment.open_directory(cfg, fresh)  # made before physics were recorded: not checked
     # A shard beside this process writes the manifest and its first part while this one
     # lists the directory: the directory holds this experiment, so it is taken.
     shared = tmp_path / "shared"
