@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Every GPU measurement that docs/ waits for, the most wanted first, each under its own time
+# limit, results (JSON and a log) in DEST. For the device tool, carrying .wheels:
+#     bash experiments/gpu.sh "$OUT" [STAGE ...]
+# Stages (default: trial learners paper): trial (bench_trial: MJX batch sizes, implicitfast
+# against RK4, MuJoCo C on every core), learners (bench_learners), paper (bench_paper: the
+# protocol's slice, the physics bound, the CPU baseline), fidelity (fidelity.py select: MJX
+# 60 s trials on 6 robots; run its reference phase on any CPU), padding (padding.py on 4
+# robots). A stage's time limit is its variable LIMIT_<stage> in seconds.
+set -uo pipefail
+dest=${1:?usage: experiments/gpu.sh DEST [STAGE ...]}
+shift
+stages=("${@:-trial learners paper}")
+read -r -a stages <<<"${stages[*]}"
+cd "$(dirname "$0")/.."
+mkdir -p "$dest"
+if ! python3 -c "import mujoco.mjx" >/dev/null 2>&1; then
+  python3 -m pip install -q --no-deps --target /tmp/site .wheels/*.whl
+  export PYTHONPATH=/tmp/site:$PWD
+fi
+export XLA_FLAGS=${XLA_FLAGS:---xla_gpu_triton_gemm_any=true} PYTHONUNBUFFERED=1
+nvidia-smi -L 2>/dev/null | tee -a "$dest/log.txt"
+
+stage() {  # stage NAME DEFAULT_LIMIT COMMAND ...
+  local name=$1 limit_var="LIMIT_$1" limit
+  limit=${!limit_var:-$2}
+  shift 2
+  echo "== $name (limit ${limit} s): $*" | tee -a "$dest/log.txt"
+  timeout "$limit" "$@" 2>&1 | tee -a "$dest/log.txt" | tail -n 24
+  echo "== $name: exit ${PIPESTATUS[0]}" | tee -a "$dest/log.txt"
+}
+
+for s in "${stages[@]}"; do
+  case $s in
+    trial) stage trial 200 python3 experiments/bench_trial.py --batches 256,4096 --seconds 10 \
+      --c-trials 64 --setting 'integrator = "RK4"' --out "$dest/bench_trial.json" ;;
+    learners) stage learners 120 python3 experiments/bench_learners.py --repeats 3 \
+      --out "$dest/bench_learners.json" ;;
+    paper) stage paper 330 python3 experiments/bench_paper.py --repetitions 1 --budget 55 \
+      --trial-seconds 5 --max-waste inf --bound-lanes 1024,16384 --bound-seconds 5 \
+      --out "$dest/bench_paper.json" ;;
+    fidelity) stage fidelity 400 python3 experiments/fidelity.py select --candidates 128 \
+      --out "$dest/fidelity_select.json" ;;
+    padding) stage padding 400 python3 experiments/padding.py \
+      --robots spider,gecko,snake,babya --out "$dest/padding.json" ;;
+    *) echo "unknown stage $s" >&2; exit 2 ;;
+  esac
+done
