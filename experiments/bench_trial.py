@@ -20,7 +20,7 @@ import jax
 import numpy as np
 
 from lsevo import robots
-from lsevo.cli import simulation_setting
+from lsevo.cli import setting_label, simulation_setting
 from lsevo.config import sim_config
 from lsevo.model import SimConfig
 from lsevo.trial import make_trial, speeds_c
@@ -91,9 +91,8 @@ def main() -> None:
     body = robots.load(args.robot)
     rows = []
     for changes in [{}, *args.settings]:
-        label = ", ".join(f"{k} = {v}" for k, v in changes.items()) or "default"
         for row in measure(body, sim_config(changes), args):
-            rows.append({"setting": label, **row})
+            rows.append({"setting": setting_label(changes), **row})
             print(rows[-1], flush=True)
     meta = {
         "robot": args.robot,

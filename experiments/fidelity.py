@@ -33,7 +33,7 @@ import numpy as np
 from scipy import stats
 
 from lsevo import cpg, robots
-from lsevo.cli import simulation_setting
+from lsevo.cli import setting_label, simulation_setting
 from lsevo.config import sim_config
 from lsevo.model import REFERENCE, SimConfig
 from lsevo.trial import make_trial, speeds_c
@@ -92,10 +92,21 @@ def _summary(ref: np.ndarray, other: np.ndarray) -> dict[str, float]:
     }
 
 
+def _read(path: str) -> dict:
+    """A select or reference output; SystemExit naming the file if it is not one."""
+    try:
+        with open(path) as f:
+            data = json.load(f)
+        if not isinstance(data.get("robots"), dict) or "seconds" not in data:
+            raise ValueError("it has no 'robots' table or no 'seconds'")
+    except (OSError, ValueError, AttributeError) as e:
+        raise SystemExit(f"{path}: not an output of fidelity.py ({e})") from None
+    return data
+
+
 def run_reference(args: argparse.Namespace) -> None:
     """MuJoCo C under the reference settings and under the fast settings; a Markdown table."""
-    with open(args.selected) as f:
-        data = json.load(f)
+    data = _read(args.selected)
     rows = {}
     for name, r in data["robots"].items():
         t0 = time.time()
@@ -146,10 +157,7 @@ def forwards_per_second(cfg: SimConfig) -> float:
 def run_settings(args: argparse.Namespace) -> None:
     """MuJoCo C under each `--try` setting (and the fast default, which must reproduce the
     reference file's own fast-settings column) on the selected controllers."""
-    with open(args.selected) as f:
-        selected = json.load(f)
-    with open(args.reference) as f:
-        reference = json.load(f)
+    selected, reference = _read(args.selected), _read(args.reference)
     if set(selected["robots"]) != set(reference["robots"]) or (
         selected["seconds"] != reference["seconds"]
     ):
@@ -160,10 +168,8 @@ def run_settings(args: argparse.Namespace) -> None:
         cfg = sim_config(changes)
         rows, wall, simulated = {}, 0.0, 0.0
         for name, chosen in selected["robots"].items():
-            params, ref = (
-                np.asarray(chosen["params"]),
-                np.asarray(reference["robots"][name]["reference"]),
-            )
+            params = np.asarray(chosen["params"])
+            ref = np.asarray(reference["robots"][name]["reference"])
             t0 = time.perf_counter()
             speeds = speeds_c(robots.load(name), params, cfg, selected["seconds"])
             wall += time.perf_counter() - t0
@@ -188,8 +194,7 @@ def run_settings(args: argparse.Namespace) -> None:
                 "robots": rows,
             }
         )
-        label = ", ".join(f"{k} = {v}" for k, v in changes.items()) or "default"
-        print(f"{label}: median |diff| {med:.1%} ({wall:.0f} s)", flush=True)
+        print(f"{setting_label(changes)}: median |diff| {med:.1%} ({wall:.0f} s)", flush=True)
         with open(args.out, "w") as f:  # after every setting
             json.dump(out, f, indent=1)
     names = list(selected["robots"])
@@ -200,10 +205,10 @@ def run_settings(args: argparse.Namespace) -> None:
     )
     print("|---" * (len(names) + 6) + "|")
     for row in out["settings"]:
-        label = ", ".join(f"{k} = {v}" for k, v in row["changes"].items()) or "default"
         diffs = " | ".join(f"{row['robots'][n]['rel_diff']:+.1%}" for n in names)
         print(
-            f"| {label} | {row['forwards_per_s']:.0f} | {row['c_sim_s_per_s']:.0f} | {diffs} "
+            f"| {setting_label(row['changes'])} | {row['forwards_per_s']:.0f} "
+            f"| {row['c_sim_s_per_s']:.0f} | {diffs} "
             f"| {row['median_abs_rel_diff']:.1%} | {row['min_spearman']:.2f} "
             f"| {row['unstable']} |"
         )

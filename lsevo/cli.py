@@ -444,6 +444,11 @@ def simulation_setting(text: str) -> dict:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
+def setting_label(changes: dict) -> str:
+    """A `simulation_setting` written back for tables: "integrator = RK4", or "default"."""
+    return ", ".join(f"{k} = {v}" for k, v in changes.items()) or "default"
+
+
 def enable_compilation_cache() -> None:
     """Keep compiled rollouts across processes (a resume or a rerun then starts in seconds)."""
     import jax

@@ -130,8 +130,10 @@ def open_directory(
             raise ExperimentError(f"{out} exists, is not empty and has no {results.MANIFEST}")
     try:
         stored = json.loads(path.read_text())
-        old = stored["config"]
-    except (OSError, ValueError, KeyError) as e:
+        old, then = stored["config"], stored.get("physics")  # no physics before 2026-12-15
+        if not isinstance(then, dict | None):
+            raise ValueError(f"'physics' is {then!r}, not a table")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
         raise ExperimentError(f"{path} is unreadable: {e}") from e
     new = json.loads(json.dumps(cfg.to_dict()))
     if old != new:
@@ -145,7 +147,7 @@ def open_directory(
             f"{out} holds an experiment made with a different config "
             f"(differs in {', '.join(diff)}); use another --out"
         )
-    then, now = stored.get("physics"), physics(cfg)  # absent in manifests before 2026-12-15
+    now = physics(cfg)
     if then is not None and then != now:
         changed = ", ".join(
             f"{k} {then.get(k)!r} -> {now.get(k)!r}" for k in now if then.get(k) != now.get(k)

@@ -199,6 +199,9 @@ def test_open_directory_creates_checks_and_tolerates_a_shard_beside_it(tmp_path,
     results.write_manifest(fresh, made | {"physics": made["physics"] | {"integrator": "RK4"}})
     with pytest.raises(experiment.ExperimentError, match="integrator 'RK4' -> 'implicitfast'"):
         experiment.open_directory(cfg, fresh)
+    results.write_manifest(fresh, made | {"physics": "implicitfast"})
+    with pytest.raises(experiment.ExperimentError, match="'physics' is 'implicitfast'"):
+        experiment.open_directory(cfg, fresh)
     results.write_manifest(fresh, {k: v for k, v in made.items() if k != "physics"})
     experiment.open_directory(cfg, fresh)  # made before physics were recorded: not checked
     # A shard beside this process writes the manifest and its first part while this one

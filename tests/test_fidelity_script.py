@@ -72,3 +72,15 @@ def test_a_malformed_setting_is_named(measured, tmp_path):
         done = fidelity("settings", str(selected), str(reference), "--try", bad, "--out", "x")
         assert done.returncode == 2
         assert f"simulation setting {bad!r}" in done.stderr
+
+
+def test_a_file_that_is_no_fidelity_output_is_named(measured, tmp_path):
+    selected, reference = measured
+    broken = tmp_path / "broken.json"
+    for text in ("{not json", '{"seconds": 0.5}', "[1, 2]"):
+        broken.write_text(text)
+        done = fidelity("settings", str(broken), str(reference), "--out", str(tmp_path / "s"))
+        assert done.returncode == 1 and "Traceback" not in done.stderr
+        assert f"{broken}: not an output of fidelity.py" in done.stderr
+    done = fidelity("reference", str(tmp_path / "missing.json"), "--out", str(tmp_path / "r"))
+    assert done.returncode == 1 and "missing.json: not an output of fidelity.py" in done.stderr
