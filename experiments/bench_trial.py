@@ -5,7 +5,9 @@
 
 MJX runs the jitted, vmapped trial (compile time reported apart); MuJoCo C steps the same model
 with the same controls (`mujoco.rollout`) on one core and on every core of this machine. Each
-`--setting` (SimConfig overrides) is measured the same way after lsevo's default settings.
+`--setting` (SimConfig overrides) is measured the same way after lsevo's default settings;
+`--cpu-lapack` measures the default settings once more with JAX's LAPACK lowerings of Cholesky
+and triangular solves on the CPU (lsevo.cpu_linalg replaces them against a jaxlib hang).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import time
 import jax
 import numpy as np
 
-from lsevo import robots
+from lsevo import cpu_linalg, robots
 from lsevo.cli import setting_label, simulation_setting
 from lsevo.config import sim_config
 from lsevo.model import SimConfig
@@ -85,15 +87,25 @@ def main() -> None:
         default=[],
         help="SimConfig overrides measured beside the default, e.g. 'integrator = \"Euler\"'",
     )
+    parser.add_argument(
+        "--cpu-lapack",
+        action="store_true",
+        help="also measure the default settings with JAX's LAPACK lowerings on the CPU",
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
 
     body = robots.load(args.robot)
+    runs = [(setting_label(changes), changes, False) for changes in [{}, *args.settings]]
+    if args.cpu_lapack:
+        runs.append(("default, CPU linear algebra by LAPACK", {}, True))
     rows = []
-    for changes in [{}, *args.settings]:
+    for label, changes, lapack in runs:
+        cpu_linalg.install(lapack=lapack)
         for row in measure(body, sim_config(changes), args):
-            rows.append({"setting": setting_label(changes), **row})
+            rows.append({"setting": label, **row})
             print(rows[-1], flush=True)
+    cpu_linalg.install()
     meta = {
         "robot": args.robot,
         "seconds": args.seconds,

@@ -6,7 +6,8 @@
 # against RK4, MuJoCo C on every core), learners (bench_learners), paper (bench_paper: the
 # protocol's slice, the physics bound, the CPU baseline), fidelity (fidelity.py select: MJX
 # 60 s trials on 6 robots; run its reference phase on any CPU), padding (padding.py on 4
-# robots). A stage's time limit is its variable LIMIT_<stage> in seconds.
+# robots), depth (bench_depth: the tree barrier off and on, chains up to the snake's depth).
+# A stage's time limit is its variable LIMIT_<stage> in seconds.
 set -uo pipefail
 dest=${1:?usage: experiments/gpu.sh DEST [STAGE ...]}
 shift
@@ -39,6 +40,8 @@ for s in "${stages[@]}"; do
     paper) stage paper 330 python3 experiments/bench_paper.py --repetitions 1 --budget 55 \
       --trial-seconds 5 --max-waste inf --bound-lanes 1024,16384 --bound-seconds 5 \
       --out "$dest/bench_paper.json" ;;
+    depth) stage depth 150 python3 experiments/bench_depth.py --robots spider,snake --chains 4,6,7 \
+      --batch 1024 --seconds 0.125 --out "$dest/bench_depth.json" ;;
     fidelity) stage fidelity 400 python3 experiments/fidelity.py select --candidates 128 \
       --out "$dest/fidelity_select.json" ;;
     padding) stage padding 400 python3 experiments/padding.py \

@@ -26,7 +26,12 @@ import numpy as np
 with contextlib.redirect_stdout(io.StringIO()):  # MJX prints to stdout when warp is absent
     from mujoco import mjx  # noqa: F401  (re-exported: import mjx from here)
 
+from lsevo import cpu_linalg, tree_barrier
 from lsevo.body import Module, hinge_paths, walk
+
+# Two XLA:CPU problems MJX runs into: see lsevo.tree_barrier and lsevo.cpu_linalg.
+tree_barrier.install()
+cpu_linalg.install()
 
 # Part boxes: full size (x, y, z) in m and mass in kg (robots.md, "V1 module facts").
 CORE_SIZE, CORE_MASS, CORE_SLOT = (0.089, 0.089, 0.0603), 0.250, 0.0445
