@@ -2,7 +2,8 @@
 # Every GPU measurement that docs/ waits for, the most wanted first, each under its own time
 # limit, results (JSON and a log) in DEST. For the device tool, carrying .wheels:
 #     bash experiments/gpu.sh "$OUT" [STAGE ...]
-# Stages (default: trial learners paper): trial (bench_trial: MJX batch sizes, implicitfast
+# Stages (default: depth paper, 480 s of limits: a device call may take 600 s; then call again
+# with trial learners, 320 s): trial (bench_trial: MJX batch sizes, implicitfast
 # against RK4, MuJoCo C on every core), learners (bench_learners), paper (bench_paper: the
 # protocol's slice, the physics bound, the CPU baseline), fidelity (fidelity.py select: MJX
 # 60 s trials on 6 robots; run its reference phase on any CPU), padding (padding.py on 4
@@ -11,7 +12,7 @@
 set -uo pipefail
 dest=${1:?usage: experiments/gpu.sh DEST [STAGE ...]}
 shift
-stages=("${@:-trial learners paper}")
+stages=("${@:-depth paper}")
 read -r -a stages <<<"${stages[*]}"
 cd "$(dirname "$0")/.."
 mkdir -p "$dest"
