@@ -39,17 +39,9 @@ def chain(depth: int) -> Module:
 
 
 def depth(body: Module) -> int:
-    """Hinges on the longest path from the core."""
-    return max(_hinges_on(body, path) for path in hinge_paths(body))
-
-
-def _hinges_on(body: Module, path: tuple) -> int:
-    """Hinges passed on the way from the core down `path` (the hinge at its end included)."""
-    count, node = 0, body
-    for face in path:
-        node = dict(node.children)[face]
-        count += node.kind == "hinge"
-    return count
+    """Hinges on the longest path from the core (per hinge: the hinges whose paths prefix its)."""
+    paths = hinge_paths(body)
+    return max(sum(path[: len(p)] == p for p in paths) for path in paths)
 
 
 def measure(name: str, body: Module, args: argparse.Namespace) -> dict:

@@ -4,12 +4,12 @@ jaxlib 0.10.2 runs a batched LAPACK call (potrf, trsm) by splitting the batch ov
 thread pool and waiting for the pieces from inside that pool. When as many such calls run at
 once as the pool has threads, every thread waits and the program hangs with the CPU idle.
 MJX's Newton solver and implicitfast integrator factor a matrix every step, vmapped over
-trials, so a tick of `lsevo.learn` with several padded batches hung on a 2-core machine (gdb:
-both pool threads in lapack_spotrf_ffi -> ParallelBatchMap -> BlockingCounter::Wait).
+trials, so `lsevo.learn` on 8 random bodies hung on a 2-core machine (gdb: both pool threads in
+lapack_spotrf_ffi -> ParallelBatchMap -> BlockingCounter::Wait; docs/performance.md).
 
 `install()` (run by `lsevo.model` on import) lowers JAX's cholesky and triangular_solve
 primitives on the CPU to XLA's own HLO ops instead, which XLA:CPU expands into loops: the
-same factors to rounding, at a cost: MJX trials ran 10 to 20 % slower on a 2-core CPU
+same factors to rounding, at a cost: spider trials ran 16 % slower at batch 16 on a 2-core CPU
 (`experiments/bench_trial.py --cpu-lapack`, docs/performance.md). `install(lapack=True)` puts
 JAX's LAPACK rules back, for a jaxlib without the hang. Other platforms keep their lowerings
 (cuSOLVER on GPUs). If this JAX no longer has the private rules used here, nothing changes.

@@ -2,10 +2,10 @@
 
 MJX computes kinematics level by level down the body tree (`mujoco.mjx._src.scan.body_tree`).
 On XLA:CPU (jaxlib 0.10.2) the fusion emitter fuses those levels into one kernel and
-recomputes each parent's pose once per use in its child, so the work grows about 15-fold per
-level: one `mjx.step` of the snake (a chain 8 hinges deep) took about 1.1 s against 1.1 ms for
-the spider (`experiments/bench_depth.py`). `jax.lax.optimization_barrier` on the carry
-between levels stops that fusion and changes no value.
+recomputes each parent's pose once per use in its child, so the work grows steeply with depth:
+a trial of the snake (a chain 8 hinges deep) took 143.8 ms a physics step against 0.69 ms with
+the barrier (`experiments/bench_depth.py`, docs/performance.md). `jax.lax.optimization_barrier`
+on the carry between levels stops that fusion and changes no value beyond rounding.
 
 `install()` (run by `lsevo.model` on import) wraps `body_tree` once. LSEVO_TREE_BARRIER
 chooses where the barrier applies: "cpu" (default: when JAX's default backend is the CPU),
