@@ -7,7 +7,10 @@
 # against RK4, MuJoCo C on every core), learners (bench_learners), paper (bench_paper: the
 # protocol's slice, the physics bound, the CPU baseline), fidelity (fidelity.py select: MJX
 # 60 s trials on 6 robots; run its reference phase on any CPU), padding (padding.py on 4
-# robots), depth (bench_depth: the tree barrier off and on, chains up to the snake's depth).
+# robots), depth (bench_depth: the tree barrier off and on, chains up to the snake's depth),
+# evolve (experiments/evolve.toml for 8 minutes, resuming results/evolve where a call carries
+# it; the directory comes back as evolve.tgz: unpack it into results/ and carry results/evolve
+# in the next call).
 # A stage's time limit is its variable LIMIT_<stage> in seconds.
 set -uo pipefail
 dest=${1:?usage: experiments/gpu.sh DEST [STAGE ...]}
@@ -47,6 +50,11 @@ for s in "${stages[@]}"; do
       --out "$dest/fidelity_select.json" ;;
     padding) stage padding 400 python3 experiments/padding.py \
       --robots spider,gecko,snake,babya --out "$dest/padding.json" ;;
+    evolve)
+      [ -d results/evolve ] && cp -r results/evolve "$dest/evolve"
+      stage evolve 560 python3 experiments/evolve.py run experiments/evolve.toml \
+        --out "$dest/evolve" --max-minutes 8
+      tar czf "$dest/evolve.tgz" -C "$dest" evolve && rm -rf "$dest/evolve" ;;
     *) echo "unknown stage $s" >&2; exit 2 ;;
   esac
 done

@@ -15,7 +15,8 @@ one, hinge frames have their own unless `frames_collide`. Faces and rotations ar
 numbers (body poses), so the union is built from the shape of the link trees alone: every
 union slot below the core is a body with one hinge joint and one position servo, and holds
 per signature as many part sets as the most any robot puts there. The robots' link trees
-are added one by one, the largest first, each matched to the union so far level by level
+are added one by one, the largest first (to a `base` layout where given), each matched to
+the union so far level by level
 (children paired by a least-work assignment, `scipy.optimize.linear_sum_assignment`). A
 robot fills the slots its links map to with its own MJCF elements, attributes unchanged
 (the same geoms in the same moving body with the same contacts), the rest with padding.
@@ -36,8 +37,13 @@ Inert padding, numerically (after compiling the robot's padded MJCF):
 - then `mujoco.mj_setConst` recomputes the derived constants (subtree masses, inverse
   weights, actuator_acc0).
 `mjx.put_model` keeps some fields as static metadata, which must agree for models to stack.
-Those MJX never reads (the "same frame" and "simple body" flags) are copied from the first
-robot; any other difference is an error naming the field.
+Those MJX never reads (the "same frame" and "simple body" flags, hfield bounds) are set to
+zeros; any other difference is an error naming the field.
+
+Layouts. A batch's `layout` is its union's structure alone. `compile(bodies, base=layout)`
+grows the union from it, so a loop that compiles new bodies batch after batch (body
+evolution) keeps one structure, and one compiled simulation, for as long as its bodies fit
+(`grown` decides when a grown union costs too much and to start afresh).
 
 Hinges. `hinge_index[r, i]` is the union actuator of robot r's hinge i (hinge_paths order);
 union actuator a drives joint a + 1 (joint 0 is the core's free joint), qpos 7 + a, dof
@@ -77,9 +83,13 @@ TINY = "0.0001"  # size (m) of a padding geom
 SPACING = 3e-4  # m between padding geoms
 INERT_ARMATURE = 1e-6  # armature of a padding dof
 FLOOR_CONTACTS = {"sphere": 1, "capsule": 2, "box": 4}  # candidate contacts with a plane
+SIZES = {"sphere": 1, "capsule": 2, "box": 3}  # size parameters of a geom type
 _DEFAULT = SimConfig()
-# mjx.Model metadata that MJX never reads; copied from the first robot so models stack.
+# mjx.Model metadata that MJX never reads (mujoco-mjx 3.17: the "same frame" and "simple body"
+# flags; the hfield bounds, which only height fields use); set to zeros so that models stack and
+# batches of one structure share their compiled code.
 _UNREAD = ("body_sameframe", "geom_sameframe", "site_sameframe", "body_simple", "dof_simplenum")
+_UNREAD_IMPL = ("geom_rbound_hfield",)
 
 
 # --- links: a robot's own moving bodies, read from its MJCF ------------------------------
@@ -169,7 +179,7 @@ class _Slot:
 
 def _new(link: _Link, r: int) -> _Slot:
     """A slot tree holding robot r's link tree alone."""
-    counts = {sig: len(sets) for sig, sets in link.parts.items()}
+    counts = {sig: len(sets) for sig, sets in sorted(link.parts.items())}  # as _joined's
     return _Slot(counts, [_new(child, r) for child in link.children], {r: link})
 
 
@@ -248,13 +258,66 @@ def _add(slot: _Slot, link: _Link, r: int, memo: dict) -> None:
             _add(slot.children[i], link.children[j], r, memo)
 
 
-def _union(links: Sequence[_Link]) -> _Slot:
-    """The union slot tree of the robots' link trees, added one by one, the largest first."""
+def _union(links: Sequence[_Link], base: Layout | None = None) -> _Slot:
+    """The union slot tree of the robots' link trees, added one by one, the largest first,
+    to `base` (a union of earlier robots) where given."""
     order = sorted(range(len(links)), key=lambda r: (-_alone(links[r]), r))
-    root = _new(links[order[0]], order[0])
-    for r in order[1:]:
+    if base is None:
+        root, order = _new(links[order[0]], order[0]), order[1:]
+    else:
+        root = base.slots()
+    for r in order:
         _add(root, links[r], r, {})
     return root
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A union's structure without its robots: the root slot's part-set counts, its children.
+
+    Two padded batches of one layout, one cfg and as many robots share their static MJX
+    structure, so one compiled simulation serves both (`compile(..., base=layout)`).
+    """
+
+    counts: tuple[tuple[Signature, int], ...]
+    children: tuple[Layout, ...]
+
+    @classmethod
+    def of(cls, slot: _Slot) -> Layout:
+        return cls(tuple(sorted(slot.counts.items())), tuple(map(cls.of, slot.children)))
+
+    @property
+    def cost(self) -> Cost:
+        """Work of one physics step of a model of this layout."""
+        return _cost(self.slots())
+
+    def slots(self) -> _Slot:
+        """A slot tree of this structure, holding no robot."""
+        return _Slot(dict(self.counts), [child.slots() for child in self.children], {})
+
+    def to_data(self) -> dict:
+        """JSON-ready nested lists (from_data reads them back)."""
+        return {
+            "parts": [[[list(g) for g in sig], n] for sig, n in self.counts],
+            "children": [child.to_data() for child in self.children],
+        }
+
+    @classmethod
+    def from_data(cls, data: dict, where: str = "layout") -> Layout:
+        """The layout of `to_data`'s output; ValueError naming `where` if malformed."""
+        try:
+            counts = tuple(
+                (tuple((str(t), str(ct), str(ca)) for t, ct, ca in sig), int(n))
+                for sig, n in data["parts"]
+            )
+            kids = list(data["children"])
+            unknown = {t for sig, _ in counts for t, _, _ in sig} - set(SIZES)
+            if unknown:
+                raise ValueError(f"geom types {sorted(unknown)} (known: {sorted(SIZES)})")
+        except (KeyError, TypeError, ValueError) as error:
+            raise ValueError(f"malformed layout at {where}: {error!r}") from None
+        children = tuple(cls.from_data(c, f"{where}.children[{i}]") for i, c in enumerate(kids))
+        return cls(counts, children)
 
 
 def waste(costs: Sequence[Cost], union: Cost) -> float:
@@ -267,18 +330,18 @@ def waste(costs: Sequence[Cost], union: Cost) -> float:
 
 @dataclass(frozen=True)
 class _Templates:
-    """Elements that padding copies: a part set per signature, a hinge joint and servo."""
+    """Elements that padding slots copy: a hinge joint and its servo."""
 
-    parts: dict[Signature, PartSet]
     joint: ET.Element | None
     actuator: ET.Element | None
 
 
 def _templates(root: _Slot) -> _Templates:
     links = [link for slot in root.preorder() for link in slot.links.values()]
-    parts = {sig: sets[0] for link in reversed(links) for sig, sets in link.parts.items()}
     hinge = next((link for link in links if link.hinge >= 0), None)
-    return _Templates(parts, hinge and hinge.joint, hinge and hinge.actuator)
+    if hinge is None and len(root.preorder()) > 1:
+        raise ValueError("a layout with hinge slots needs at least one body with a hinge")
+    return _Templates(hinge and hinge.joint, hinge and hinge.actuator)
 
 
 def _copy(element: ET.Element, **attrib: str) -> ET.Element:
@@ -314,29 +377,30 @@ class _Writer:
             own = link.parts.get(sig, []) if link is not None else []
             body.extend(_copy(geom) for part in own for geom in part)
             for _ in range(count - len(own)):
-                body.extend(self.padding(self.templates.parts[sig]))
+                body.extend(self.padding(sig))
         body.extend(self.body(child) for child in slot.children)
         return body
 
-    def padding(self, template: PartSet) -> list[ET.Element]:
-        """Padding geoms shaped like `template` (types, contype, conaffinity; module docstring).
+    def padding(self, sig: Signature) -> list[ET.Element]:
+        """Padding geoms of a part set's signature (types, contype, conaffinity; module
+        docstring).
 
         Each sits at its own spot of a 3 mm grid around the body origin, so that padding
         geoms do not overlap: MuJoCo C would list every overlapping pair as a contact.
         """
         geoms = []
-        for g in template:
+        for kind, contype, conaffinity in sig:
             k = next(self.spots)
             spot = [SPACING * (k // 10**axis % 10 - 4.5) for axis in range(3)]
             geoms.append(
                 ET.Element(
                     "geom",
                     {
-                        "type": g.get("type", "sphere"),
-                        "contype": g.get("contype", "1"),
-                        "conaffinity": g.get("conaffinity", "1"),
+                        "type": kind,
+                        "contype": contype,
+                        "conaffinity": conaffinity,
                         "mass": "0",
-                        "size": " ".join([TINY] * len(g.get("size").split())),
+                        "size": " ".join([TINY] * SIZES[kind]),
                         "pos": " ".join(f"{x:.6g}" for x in spot),
                         "margin": "-1",
                         "gap": "1",
@@ -403,9 +467,17 @@ def _stack(trees: Sequence) -> object:
     return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *trees)
 
 
+def _canonical(mx: mjx.Model) -> mjx.Model:
+    """mx with its unread static metadata zeroed: a function of the structure alone."""
+    if np.any(np.asarray(mx.geom_type) == mujoco.mjtGeom.mjGEOM_HFIELD):
+        raise ValueError("height fields are not supported in padded batches")
+    zero = lambda obj, names: {n: np.zeros_like(getattr(obj, n)) for n in names}  # noqa: E731
+    return mx.replace(**zero(mx, _UNREAD), _impl=mx._impl.replace(**zero(mx._impl, _UNREAD_IMPL)))
+
+
 def _stack_models(models: Sequence[mujoco.MjModel]) -> mjx.Model:
     """One mjx.Model, leading axis = robot, of models that share their structure."""
-    first = mjx.put_model(models[0], device=jax.local_devices()[0])  # this process's own
+    first = _canonical(mjx.put_model(models[0], device=jax.local_devices()[0]))  # this process's
     _check_structure(first, models)
     return _stack([_put(first, model) for model in models])
 
@@ -421,6 +493,7 @@ class PaddedBatch:
     data0: mjx.Data  # each robot's reset state, stacked
     hinge_index: np.ndarray  # (robots, max hinges) int32 union actuators, padded num_actuators
     num_hinges: np.ndarray  # (robots,) int32
+    layout: Layout  # the union's structure
     cost: Cost  # of the union
     costs: tuple[Cost, ...]  # of each robot's own model
 
@@ -448,6 +521,7 @@ def _batch(
     models: Sequence[mujoco.MjModel],
     hinge_index: np.ndarray,
     num_hinges: np.ndarray,
+    layout: Layout,
     cost: Cost,
     costs: Sequence[Cost],
 ) -> PaddedBatch:
@@ -462,15 +536,22 @@ def _batch(
         data0,
         hinge_index,
         num_hinges,
+        layout,
         cost,
         tuple(costs),
     )
 
 
-def compile(bodies: Sequence[Module], cfg: SimConfig = _DEFAULT) -> PaddedBatch:
-    """One padded batch of these bodies: union structure, per-robot models, hinge maps."""
+def compile(
+    bodies: Sequence[Module], cfg: SimConfig = _DEFAULT, base: Layout | None = None
+) -> PaddedBatch:
+    """One padded batch of these bodies: union structure, per-robot models, hinge maps.
+
+    With `base`, the union grows from that layout (an earlier batch's `layout`): where the
+    bodies fit in it, the batch has exactly its structure.
+    """
     scenes = _scenes(bodies, cfg)
-    root = _union([link for _, link in scenes])
+    root = _union([link for _, link in scenes], base)
     slots = root.preorder()
     names = {id(slot): "core" if k == 0 else f"slot{k - 1}" for k, slot in enumerate(slots)}
     templates = _templates(root)
@@ -483,18 +564,33 @@ def compile(bodies: Sequence[Module], cfg: SimConfig = _DEFAULT) -> PaddedBatch:
             if r in slot.links:
                 index[r, slot.links[r].hinge] = k
     own = [_cost(_new(link, 0)) for _, link in scenes]
-    return _batch(bodies, cfg, models, index, num_hinges, _cost(root), own)
+    return _batch(bodies, cfg, models, index, num_hinges, Layout.of(root), _cost(root), own)
 
 
 def single(body: Module, cfg: SimConfig = _DEFAULT) -> PaddedBatch:
     """A robot's own, unpadded model (lsevo.model.mj_model) as a batch of one."""
     ((_, link),) = _scenes([body], cfg)
     model = mj_model(body, cfg)
-    cost, index = _cost(_new(link, 0)), np.arange(model.nu, dtype=np.int32)[None]
-    return _batch([body], cfg, [model], index, np.array([model.nu], np.int32), cost, [cost])
+    root, index = _new(link, 0), np.arange(model.nu, dtype=np.int32)[None]
+    hinges, cost = np.array([model.nu], np.int32), _cost(root)
+    return _batch([body], cfg, [model], index, hinges, Layout.of(root), cost, [cost])
 
 
 # --- grouping ----------------------------------------------------------------------------
+
+
+def grown(
+    base: Layout | None, bodies: Sequence[Module], cfg: SimConfig = _DEFAULT, max_growth=1.0
+) -> Layout:
+    """The layout for one padded batch of `bodies`: `base` grown by them while a step of it
+    costs at most 1 + `max_growth` times one of the bodies' own union, else that union."""
+    links = [link for _, link in _scenes(bodies, cfg)]
+    fresh = _union(links)
+    if base is not None:
+        root = _union(links, base)
+        if _cost(root).total <= (1 + max_growth) * _cost(fresh).total:
+            return Layout.of(root)
+    return Layout.of(fresh)
 
 
 def costs(bodies: Sequence[Module], cfg: SimConfig = _DEFAULT) -> tuple[Cost, tuple[Cost, ...]]:

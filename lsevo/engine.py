@@ -6,10 +6,13 @@ unchanged. Runs are grouped by (learner, parameter count, padded batch): each gr
 learner states are stacked and vmapped. One tick:
 
 1. `ask`: every group asks its learner (one jitted call for all groups);
-2. `simulate + tell`: for each padded batch of bodies, the real requests of all its runs are
+2. `simulate`: for each padded batch of bodies, the real requests of all its runs are
    compacted into `lanes` (a power of two >= the number of requests, so runs that have
-   finished stop using lanes), simulated in one vmapped MJX call, scattered back, and every
-   run tells its learner (one jitted call per lane count).
+   finished stop using lanes) and simulated in one vmapped MJX call (`simulator`, jitted once
+   per setting and shared by all engines: the padded models are its arguments, so another
+   engine whose batch has the same layout reuses its compiled code);
+3. `tell`: the speeds are scattered back and every run tells its learner (one jitted call
+   per lane count).
 
 The host only loops over ticks, stores the evaluations, checkpoints the learner states and
 shows progress. Run states live on a 1-D device mesh ("runs" axis) when several devices are
@@ -20,10 +23,12 @@ copies (`to_host`) gather the shards of all processes.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, NamedTuple
 
 import jax
@@ -40,6 +45,7 @@ from lsevo import cpg, learners, robots
 from lsevo.body import Module
 from lsevo.config import ExperimentConfig
 from lsevo.learners import Strategy
+from lsevo.model import SimConfig
 from lsevo.trial import num_periods, rollout
 
 
@@ -71,34 +77,80 @@ class Group:
 
 @dataclass(frozen=True)
 class SimBatch:
-    """Bodies simulated together: their padded MJX model, initial data and CPG wirings."""
+    """Bodies simulated together: their padded batch and CPG wirings, and the arguments of the
+    compiled simulation, whose shapes depend on the batch's layout and robot count alone."""
 
     robots: tuple[str, ...]
     batch: padded.PaddedBatch
-    wiring: cpg.Wiring  # stacked, leading axis = robot
-    max_params: int
+    wiring: cpg.Wiring  # stacked, leading axis = robot; width = the union's hinges
+    hinge_index: np.ndarray  # (robots, union hinges) batch.hinge_index padded with nu
+    max_params: int  # width of a parameter row: union hinges + pairs rounded up
+
+    @property
+    def args(self) -> tuple[Any, ...]:
+        """(model, reset data, wiring, hinge index) as `simulator` takes them."""
+        return self.batch.mjx_model, self.batch.data0, self.wiring, self.hinge_index
 
 
 def _stack(trees: Sequence[Any]) -> Any:
     return jax.tree.map(lambda *leaves: jnp.stack(leaves), *trees)
 
 
-def _sim_batches(cfg: ExperimentConfig, bodies: Sequence[Module]) -> list[SimBatch]:
-    """The padded batches of the bodies of cfg.robots (in that order)."""
-    sims = []
-    for members in padded.group(bodies, cfg.sim, cfg.max_waste):
-        nets = [cpg.network(bodies[i], cfg.neighbours) for i in members]
-        max_hinges = max(n.num_hinges for n in nets)
-        max_pairs = max(len(n.pairs) for n in nets)
-        sims.append(
-            SimBatch(
-                robots=tuple(cfg.robots[i] for i in members),
-                batch=padded.compile([bodies[i] for i in members], cfg.sim),
-                wiring=_stack([cpg.wiring(n, max_hinges, max_pairs) for n in nets]),
-                max_params=max(n.num_params for n in nets),
-            )
-        )
-    return sims
+def _sim_batch(
+    names: Sequence[str], bodies: Sequence[Module], cfg: ExperimentConfig, base=None
+) -> SimBatch:
+    """The padded batch of these bodies (grown from layout `base` where given), its wirings
+    padded to the union's hinges and to 8 * 2^k pairs, so that batches of one layout share
+    every shape."""
+    batch = padded.compile(bodies, cfg.sim, base)
+    nets = [cpg.network(body, cfg.neighbours) for body in bodies]
+    hinges, pairs = batch.num_actuators, lane_count(max(1, *(len(n.pairs) for n in nets)))
+    index = np.full((len(bodies), hinges), hinges, np.int32)
+    index[:, : batch.max_hinges] = batch.hinge_index
+    return SimBatch(
+        robots=tuple(names),
+        batch=batch,
+        wiring=_stack([cpg.wiring(n, hinges, pairs) for n in nets]),
+        hinge_index=index,
+        max_params=hinges + pairs,
+    )
+
+
+def _sim_batches(
+    cfg: ExperimentConfig, bodies: Sequence[Module], layout: padded.Layout | None = None
+) -> list[SimBatch]:
+    """The padded batches of the bodies of cfg.robots (in that order): grouped by
+    `padded.group`, or, with a `layout`, one batch of them all grown from it."""
+    groups = (
+        [list(range(len(bodies)))]
+        if layout is not None
+        else padded.group(bodies, cfg.sim, cfg.max_waste)
+    )
+    return [
+        _sim_batch([cfg.robots[i] for i in g], [bodies[i] for i in g], cfg, layout) for g in groups
+    ]
+
+
+@functools.cache
+def simulator(cfg: SimConfig, periods: int) -> Any:
+    """The jitted simulation of lanes: (model, data0, wiring, hinge_index, slots, params) ->
+    speeds (cm/s), lane i running params[i] on robot slots[i] of a padded batch (stacked
+    arguments, SimBatch.args). One per (cfg, periods), shared by every engine: batches of one
+    layout and robot count reuse its compiled code."""
+
+    def lanes(mx, data0, wiring, hinge_index, slots, params):
+        def lane(slot, p):
+            pick = lambda tree: jax.tree.map(lambda a: a[slot], tree)  # noqa: E731
+            return rollout(pick(mx), pick(data0), pick(wiring), hinge_index[slot], cfg, periods, p)
+
+        return jax.vmap(lane)(slots, params)
+
+    return jax.jit(lanes)
+
+
+def _order(valid: jax.Array, lanes: int) -> jax.Array:
+    """Indices of the first `lanes` rows, real requests (valid) first, in their order."""
+    return jnp.argsort(~valid, stable=True)[:lanes]
 
 
 def _where_asked(asked: jax.Array, told: Any, state: Any) -> Any:
@@ -184,16 +236,18 @@ class Engine:
         cfg: ExperimentConfig,
         bodies: Mapping[str, Module] | None = None,
         run_keys: Sequence[jax.Array] | None = None,
+        layout: padded.Layout | None = None,
     ):
         """The plan of `cfg`. Optional: `bodies`, the bodies of robot names in cfg.robots
         (others are `robots.resolve`d); `run_keys`, one PRNG key per run in `runs` order
-        (default `run_key(cfg.seed, run)`)."""
+        (default `run_key(cfg.seed, run)`); `layout`, simulate all robots in one padded batch
+        grown from this layout (`lsevo.batch.grown`) instead of grouping them."""
         self.cfg = cfg
         given = bodies or {}
         body_of = {
             name: given[name] if name in given else robots.resolve(name)[1] for name in cfg.robots
         }
-        self.sims = _sim_batches(cfg, [body_of[name] for name in cfg.robots])
+        self.sims = _sim_batches(cfg, [body_of[name] for name in cfg.robots], layout)
         self.periods = num_periods(cfg.trial_seconds, cfg.sim)
         self.runs = [
             RunId(learner, robot, rep)
@@ -230,6 +284,10 @@ class Engine:
             raise ValueError(f"got {len(run_keys)} keys for {len(self.runs)} runs")
         self._keys = [jnp.stack([run_keys[i] for i in g.runs]) for g in self.groups]
         self.mesh = Mesh(np.array(jax.devices()), ("runs",))
+        replicated = NamedSharding(self.mesh, P())
+        self._sim_args = [
+            jax.tree.map(lambda x: _put(x, replicated), sim.args) for sim in self.sims
+        ]
         self.ask = jax.jit(self._ask_all)
         self._tell = {}
         self._compiled: dict[Any, Any] = {}  # executables per call signature (jax.distributed)
@@ -276,62 +334,51 @@ class Engine:
         counts = jnp.stack([sum(masks[k].sum() for k in members) for members in self.groups_of])
         return list(xs), list(masks), list(states), counts
 
-    def _simulate(self, s: int, lanes: int, xs, masks) -> list[jax.Array]:
-        """Fitness (cm/s) of every row of the groups of padded batch s, via `lanes` lanes."""
-        sim, cfg = self.sims[s], self.cfg.sim
-        members = self.groups_of[s]
-        params = jnp.concatenate(
-            [
-                jnp.pad(
-                    xs[k].reshape(-1, self.groups[k].num_dims),
-                    ((0, 0), (0, sim.max_params - self.groups[k].num_dims)),
-                )
-                for k in members
-            ]
-        )
-        slots = jnp.concatenate(
-            [jnp.repeat(self.groups[k].robot_slots, xs[k].shape[1]) for k in members]
-        )
-        valid = jnp.concatenate([masks[k].reshape(-1) for k in members])
-        order = jnp.argsort(~valid, stable=True)[:lanes]
-        data0 = sim.batch.data0
-        hinge_index = jnp.asarray(sim.batch.hinge_index)
-
-        def lane(slot, p):
-            pick = lambda tree: jax.tree.map(lambda a: a[slot], tree)  # noqa: E731
-            return rollout(
-                pick(sim.batch.mjx_model),
-                pick(data0),
-                pick(sim.wiring),
-                hinge_index[slot],
-                cfg,
-                self.periods,
-                p,
+    def _lanes(self, lanes: tuple[int, ...], xs, masks):
+        """Per padded batch with requests: (robot slots, parameter rows) of its first
+        lanes[s] real requests, lanes sharded over the devices; jitted per lane counts."""
+        out = []
+        for s, count in enumerate(lanes):
+            if not count:
+                out.append(None)
+                continue
+            sim, members = self.sims[s], self.groups_of[s]
+            params = jnp.concatenate(
+                [
+                    jnp.pad(
+                        xs[k].reshape(-1, self.groups[k].num_dims),
+                        ((0, 0), (0, sim.max_params - self.groups[k].num_dims)),
+                    )
+                    for k in members
+                ]
             )
-
-        lane_sharding = self._sharding(lanes)
-        speed = jax.vmap(lane)(
-            jax.lax.with_sharding_constraint(slots[order], lane_sharding),
-            jax.lax.with_sharding_constraint(params[order], lane_sharding),
-        )
-        rows = jnp.full(valid.shape, jnp.nan, speed.dtype).at[order].set(speed)
-        out, start = [], 0
-        for k in members:
-            size = masks[k].size
-            out.append(rows[start : start + size].reshape(masks[k].shape))
-            start += size
+            slots = jnp.concatenate(
+                [jnp.repeat(self.groups[k].robot_slots, xs[k].shape[1]) for k in members]
+            )
+            order = _order(jnp.concatenate([masks[k].reshape(-1) for k in members]), count)
+            sharding = self._sharding(count)
+            out.append(
+                (
+                    jax.lax.with_sharding_constraint(slots[order], sharding),
+                    jax.lax.with_sharding_constraint(params[order], sharding),
+                )
+            )
         return out
 
-    def _simulate_tell(self, lanes: tuple[int, ...], states, xs, masks):
+    def _told(self, lanes: tuple[int, ...], states, xs, masks, speeds):
+        """Every group's fitness rows from the lanes' speeds, and the told states."""
         fitness: list[Any] = [None] * len(self.groups)
         for s, count in enumerate(lanes):
             members = self.groups_of[s]
+            valid = jnp.concatenate([masks[k].reshape(-1) for k in members])
+            rows = jnp.full(valid.shape, jnp.nan)
             if count:
-                for k, f in zip(members, self._simulate(s, count, xs, masks), strict=True):
-                    fitness[k] = f
-            else:
-                for k in members:
-                    fitness[k] = jnp.full(masks[k].shape, jnp.nan)
+                rows = rows.at[_order(valid, count)].set(speeds[s])
+            start = 0
+            for k in members:
+                size = masks[k].size
+                fitness[k] = rows[start : start + size].reshape(masks[k].shape)
+                start += size
         return self.tell(states, xs, masks, fitness), fitness
 
     def tell(self, states: list[Any], xs, masks, fitness) -> list[Any]:
@@ -360,10 +407,18 @@ class Engine:
         xs, masks, asked_states, counts = self._synced(self.ask, states, jnp.int32(tick))
         lanes = tuple(lane_count(int(c), self.cfg.lane_growth) for c in to_host(counts))
         if lanes not in self._tell:
-            self._tell[lanes] = jax.jit(
-                lambda st, x, m, la=lanes: self._simulate_tell(la, st, x, m)
+            self._tell[lanes] = (
+                jax.jit(partial(self._lanes, lanes)),
+                jax.jit(partial(self._told, lanes)),
             )
-        states, fitness = self._synced(self._tell[lanes], asked_states, xs, masks)
+        gather, told = self._tell[lanes]
+        requests = self._synced(gather, xs, masks)
+        simulate = simulator(self.cfg.sim, self.periods)
+        speeds = [
+            None if r is None else self._synced(simulate, *self._sim_args[s], *r)
+            for s, r in enumerate(requests)
+        ]
+        states, fitness = self._synced(told, asked_states, xs, masks, speeds)
         rows = self._rows(used, *to_host((xs, masks, fitness)))
         return states, rows, lanes
 

@@ -27,7 +27,14 @@ Config (TOML; every mistake is a ConfigError naming the file and the key):
     trial_seconds = 60.0
 
     # optional, as in lsevo.config: [learners.<learner>], [simulation], [controller] neighbours,
-    # [engine] lane_growth and max_waste
+    # [engine] lane_growth and max_waste, and here also
+    #   union = "group"       # every generation's newborns grouped anew by max_waste
+    #                         # (lsevo.batch.group); or "grow": in one padded batch whose
+    #                         # layout grows from the previous generation's (lsevo.batch.grown),
+    #                         # so that a generation whose newborns fit reuses the compiled
+    #                         # simulation (docs/evolution.md measures both)
+    #   max_growth = 1.0      # "grow" starts afresh where a step of the grown layout would
+    #                         # cost more than 1 + max_growth times the newborns' own union
 
 Results directory:
 
@@ -35,8 +42,9 @@ Results directory:
     DIR/generations/gen-NNNN.json  one per finished generation: "generation", "seconds" (wall
                                    time), "learn_seconds", "born" (every newborn: id, body in
                                    compact notation, parents, operators, traits, fitness in
-                                   cm/s or null if unstable, params, curve) and "population"
-                                   (the ids of the survivors)
+                                   cm/s or null if unstable, params, curve), "population"
+                                   (the ids of the survivors) and, with union "grow", "layout"
+                                   (lsevo.batch.Layout of its padded batch)
 
 A generation's file is its commit point, written atomically once the generation is complete.
 Every generation's randomness derives from the seed and its number alone, so a run resumed
@@ -58,7 +66,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from lsevo import config, evolution, learners, results
+from lsevo import batch, config, evolution, learners, results
 from lsevo.body import Module, parse
 from lsevo.body import format as notation
 from lsevo.config import ConfigError
@@ -69,6 +77,7 @@ from lsevo.traits import traits
 
 GENERATIONS = "generations"
 MODES = ("darwinian", "lamarckian")
+UNIONS = ("group", "grow")
 _NO_LEARNING = ("random", 1)  # budget 0: one trial of the starting controller
 
 
@@ -92,6 +101,8 @@ class EvolveConfig:
     neighbours: str = "within2"
     lane_growth: int = 2
     max_waste: float = 2.0
+    union: str = "group"
+    max_growth: float = 1.0
 
     @property
     def limits(self) -> Limits:
@@ -127,6 +138,8 @@ class EvolveConfig:
             "engine": {
                 "lane_growth": self.lane_growth,
                 "max_waste": config.waste_to_data(self.max_waste),
+                "union": self.union,
+                "max_growth": self.max_growth,
             },
         }
 
@@ -179,8 +192,15 @@ def from_dict(data: dict[str, Any], where: str = "config") -> EvolveConfig:
             f"{where}: learning.learner: unknown learner {learning['learner']!r}; "
             f"valid: {list(learners.NAMES)}"
         )
-    if "checkpoint_every" in data.get("engine", {}):
-        raise ConfigError(f"{where}: [engine] takes only lane_growth and max_waste here")
+    engine = dict(data.get("engine", {}))
+    if "checkpoint_every" in engine:
+        raise ConfigError(
+            f"{where}: [engine] takes only lane_growth, max_waste, union and max_growth here"
+        )
+    union = engine.pop("union", "group")
+    if union not in UNIONS:
+        raise ConfigError(f"{where}: engine.union must be one of {UNIONS}, got {union!r}")
+    max_growth = _number(f"{where}: engine.max_growth", engine.pop("max_growth", 1.0), 0)
     cfg = EvolveConfig(
         population=_integer(f"{where}: evolution.population", evo["population"], 1),
         offspring=_integer(f"{where}: evolution.offspring", evo["offspring"], 1),
@@ -197,7 +217,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> EvolveConfig:
     # The shared sections and the trial length, checked by lsevo.config with the learner and
     # budget the newborns use (budget 0 uses none of [learners.*]).
     learner, budget, _ = cfg.learning()
-    sections = {name: data[name] for name in _SHARED if name in data}
+    sections = {name: data[name] for name in _SHARED if name in data} | {"engine": engine}
     if cfg.budget == 0:
         sections.pop("learners", None)
     shared = config.from_dict(
@@ -220,6 +240,8 @@ def from_dict(data: dict[str, Any], where: str = "config") -> EvolveConfig:
         neighbours=shared.neighbours,
         lane_growth=shared.lane_growth,
         max_waste=shared.max_waste,
+        union=union,
+        max_growth=max_growth,
     )
 
 
@@ -350,15 +372,30 @@ def generation_key(cfg: EvolveConfig, generation: int) -> jax.Array:
     return jax.random.fold_in(jax.random.key(cfg.seed), generation)
 
 
+def _layout(cfg: EvolveConfig, records: list[dict[str, Any]], bodies: list[Module]):
+    """The padded layout of a generation's learning (union "grow"), or None ("group")."""
+    if cfg.union == "group":
+        return None
+    previous = records[-1].get("layout") if records else None
+    if previous is not None:
+        where = f"generation {records[-1]['generation']}: layout"
+        try:
+            previous = batch.Layout.from_data(previous, where)
+        except ValueError as e:
+            raise ExperimentError(str(e)) from e
+    return batch.grown(previous, bodies, config.sim_config(cfg.simulation), cfg.max_growth)
+
+
 def _generation(
     cfg: EvolveConfig,
-    generation: int,
+    records: list[dict[str, Any]],
     born: dict[int, Individual],
     alive: list[int],
     learn_fn: Callable[..., list[Learned]],
 ) -> dict[str, Any]:
-    """Make, learn and select one generation; its record."""
+    """Make, learn and select the generation after `records`; its record."""
     started = time.perf_counter()
+    generation = len(records)
     births = _births(cfg, generation, born, alive)
     ids = [_first_id(cfg, generation) + k for k in range(len(births))]
     key = generation_key(cfg, generation)
@@ -368,6 +405,7 @@ def _generation(
         for b in births
     ]
     learner, budget, settings = cfg.learning()
+    layout = _layout(cfg, records, [b.body for b in births])
     learn_started = time.perf_counter()
     learned = learn_fn(
         [b.body for b in births],
@@ -381,6 +419,7 @@ def _generation(
         neighbours=cfg.neighbours,
         lane_growth=cfg.lane_growth,
         max_waste=cfg.max_waste,
+        layout=layout,
     )
     learn_seconds = time.perf_counter() - learn_started
     newborns = [
@@ -388,13 +427,14 @@ def _generation(
         for i, b, r in zip(ids, births, learned, strict=True)
     ]
     kept = evolution.survivors([born[i] for i in alive], newborns, cfg.population)
-    return {
+    record = {
         "generation": generation,
         "seconds": time.perf_counter() - started,
         "learn_seconds": learn_seconds,
         "born": [_record(n, r) for n, r in zip(newborns, learned, strict=True)],
         "population": [individual.id for individual in kept],
     }
+    return record if layout is None else record | {"layout": layout.to_data()}
 
 
 def _line(cfg: EvolveConfig, record: dict[str, Any]) -> str:
@@ -430,8 +470,9 @@ def run(
         elapsed = time.perf_counter() - started
         if max_minutes is not None and ran and elapsed + expected > 60 * max_minutes:
             break
-        record = _generation(cfg, generation, born, alive, learn_fn)
+        record = _generation(cfg, records, born, alive, learn_fn)
         _write_json(_generation_path(out, generation), record)
+        records.append(record)
         born.update((b["id"], _individual(b, generation)) for b in record["born"])
         alive, expected = record["population"], record["seconds"]
         log(_line(cfg, record))

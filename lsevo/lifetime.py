@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from lsevo import cpg
+from lsevo.batch import Layout
 from lsevo.body import Module, hinge_paths, validate
 from lsevo.body import format as notation
 from lsevo.config import ExperimentConfig
@@ -137,13 +138,17 @@ def learn(
     neighbours: cpg.Rule = "within2",
     lane_growth: int = 2,
     max_waste: float = 2.0,
+    layout: Layout | None = None,
 ) -> list[Learned]:
     """Learn a CPG controller for each body in one batched run; results in the bodies' order.
 
     `learner` is one of lsevo.learners.NAMES with `settings` overriding its config; `key` one
     PRNG key or one per body; `inherited[i]`, optional, body i's (parent body, parent params).
     `simulation` overrides lsevo.model.SimConfig; `lane_growth` and `max_waste` are the engine's
-    (lsevo.config). ValueError for a body without hinges or inputs that do not fit.
+    (lsevo.config). `layout`: simulate all bodies in one padded batch grown from it
+    (`lsevo.batch.grown`), so that calls whose batches share a layout and a body count reuse
+    one compiled simulation; an evolutionary loop passes each generation's. ValueError for a
+    body without hinges or inputs that do not fit.
     """
     bodies = list(bodies)
     if not bodies:
@@ -175,6 +180,7 @@ def learn(
         cfg,
         bodies=dict(zip(names, bodies, strict=True)),
         run_keys=[jax.random.fold_in(k, 0) for k in keys],
+        layout=layout,
     )
     starts = [
         _start(k, parent, body, neighbours)

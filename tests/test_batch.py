@@ -7,6 +7,8 @@ so the gait, chaotic: a 1e-10 nudge of the own model alone then grows past 1e-4)
 MJX check runs three small bodies vmapped in one stacked batch against the unpadded model.
 """
 
+import json
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -186,3 +188,40 @@ def test_mjx_batch_matches_the_unpadded_model():
     for k in range(len(bodies)):
         unused = np.setdiff1d(np.arange(padded.num_actuators), padded.hinge_index[k])
         assert (qpos[k, 0][:, 7 + unused] == 0).all()
+
+
+def test_layouts_are_kept_where_the_bodies_fit_and_grow_where_they_do_not():
+    spider, gecko, snake = (robots.load(name) for name in ("spider", "gecko", "snake"))
+    small = parse("core{front: H[B], left: H(90)}")  # fits in the spider's slots
+    first = batch.compile([spider, gecko])
+    layout = first.layout
+    data = json.loads(json.dumps(layout.to_data()))
+    assert batch.Layout.from_data(data) == layout
+    # Other bodies that fit: exactly the same static structure, so one compiled program.
+    second = batch.compile([small, gecko], base=layout)
+    assert second.layout == layout
+    assert jax.tree.structure(second.mjx_model) == jax.tree.structure(first.mjx_model)
+    shapes = lambda m: [x.shape for x in jax.tree.leaves(m)]  # noqa: E731
+    assert shapes(second.mjx_model) == shapes(first.mjx_model)
+    # A grown batch is exact too: the small body follows its own model (MuJoCo C, 2 s).
+    steps = round(2.0 / second.cfg.timestep)
+    u = _controls(second.num_hinges[0], steps, second.cfg, seed=3)
+    padded_u = np.zeros((steps, second.num_actuators))
+    padded_u[:, second.hinge_index[0, : second.num_hinges[0]]] = u
+    own, padded = _qpos_c(mj_model(small, second.cfg), u), _qpos_c(second.mj_models[0], padded_u)
+    np.testing.assert_allclose(padded[:, :7], own[:, :7], atol=1e-8)
+    # The snake does not fit: the union grows, and keeps every slot it had.
+    deeper = batch.compile([snake], base=layout)
+    assert deeper.layout != layout and deeper.num_actuators > first.num_actuators
+    assert deeper.cost.total > first.cost.total
+    # grown: the base grown while it costs little enough more than the bodies' own union.
+    assert batch.grown(layout, [small, gecko], max_growth=float("inf")) == layout
+    # A step of the layout costs 16 dofs + 248 floor contacts, of small's and gecko's own
+    # union 12 + 152: 264 / 164 = 1.61 times as much.
+    assert first.cost.total == 264 and batch.costs([small, gecko])[0].total == 164
+    assert batch.grown(layout, [small, gecko], max_growth=0.62) == layout
+    own = batch.compile([small, gecko]).layout
+    assert batch.grown(layout, [small, gecko], max_growth=0.6) == own != layout
+    assert batch.grown(None, [small, gecko]) == batch.compile([small, gecko]).layout
+    with pytest.raises(ValueError, match=r"malformed layout at layout.children\[0\]"):
+        batch.Layout.from_data({"parts": [], "children": [{"parts": 3}]})

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from lsevo import cpg, evolve, evolve_report
+from lsevo import batch, cpg, evolve, evolve_report
 from lsevo.body import parse, walk
 from lsevo.config import ConfigError
 from lsevo.experiment import ExperimentError
@@ -120,6 +120,41 @@ def test_newborns_learn_together_with_their_own_keys_and_inherit_in_lamarckian_m
     assert all(parent is None for call in darwinian.calls for parent in call["inherited"])
 
 
+def test_with_union_grow_each_generation_learns_on_the_last_layout_grown_to_fit(tmp_path):
+    out, learn = tmp_path / "grow", FakeLearn()
+    evolve.run(config(engine__union="grow"), out, learn_fn=learn, log=print)
+    records = evolve.read_generations(out)
+    previous = None
+    for call, record in zip(learn.calls, records, strict=True):
+        layout = batch.Layout.from_data(record["layout"])
+        assert call["layout"] == layout
+        assert batch.grown(layout, call["bodies"], max_growth=float("inf")) == layout  # all fit
+        if previous is not None and batch.grown(previous, call["bodies"]) != layout:
+            assert layout == batch.grown(None, call["bodies"])  # grew too much: afresh
+        previous = layout
+    # experiments/layouts.py replays the run: at the run's own max_growth (1.0) it finds the
+    # layouts the run recorded; at 0 every layout is the newborns' own union.
+    layouts = [None] + [r["layout"] for r in records]
+    changes = sum(a != b for a, b in zip(layouts[:-1], layouts[1:], strict=True))
+    replay = subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / "layouts.py"), str(out), "--growth", "0,1,inf"]
+        + ["--out", str(tmp_path / "layouts.json")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert replay.returncode == 0, replay.stderr
+    at_zero, at_one, at_inf = json.loads((tmp_path / "layouts.json").read_text())
+    assert at_one["new_layouts"] == changes and at_one["generations"] == len(records)
+    assert at_zero["cost_ratio_max"] == 1.0 and at_inf["new_layouts"] <= changes
+
+
+def test_by_default_each_generation_is_grouped_anew(whole):
+    out, learn = whole
+    assert all(call["layout"] is None for call in learn.calls)
+    assert all("layout" not in r for r in evolve.read_generations(out))
+
+
 def test_a_run_split_by_max_minutes_or_killed_equals_an_uninterrupted_one(whole, tmp_path):
     out, _ = whole
     split = tmp_path / "split"
@@ -160,7 +195,9 @@ def test_a_directory_takes_only_its_own_config(whole):
         ({"learning__trial_seconds": 0.3}, "multiple of the control period"),
         ({"learners__revde": {"F": 5.0}}, "F must be in"),
         ({"simulation__timestep": "fast"}, "small.toml"),
-        ({"engine__checkpoint_every": 2}, r"\[engine\] takes only lane_growth and max_waste"),
+        ({"engine__checkpoint_every": 2}, r"\[engine\] takes only lane_growth, max_waste, union"),
+        ({"engine__union": "always"}, r"engine.union must be one of \('group', 'grow'\)"),
+        ({"engine__max_growth": -1}, "small.toml: engine.max_growth must be a number"),
     ],
 )
 def test_config_mistakes_name_the_file_and_key(changes, message):

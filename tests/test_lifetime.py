@@ -5,9 +5,12 @@ import numpy as np
 import pytest
 
 import lsevo
-from lsevo import cpg, evolution
+from lsevo import batch, cpg, evolution
 from lsevo.body import Module, hinge_paths, parse
+from lsevo.engine import simulator
 from lsevo.lifetime import body_keys, inherit
+from lsevo.model import SimConfig
+from lsevo.trial import num_periods
 
 SMALL = parse("core{front: H}")
 OTHER = parse("core{front: H[B], left: H(90)}")
@@ -117,3 +120,19 @@ def test_a_mixed_batch_learns_as_each_body_alone():
         [OTHER], key=jax.random.key(8), inherited=[(OTHER, alone[1].best_params)], **QUICK
     )[0]
     assert seeded.curve[0] == pytest.approx(alone[1].best_fitness, rel=1e-5)
+
+
+def test_calls_that_share_a_layout_share_one_compiled_simulation():
+    """Two learning calls on one layout with other bodies that fit it: the second compiles no
+    simulation, and a body learns in it as it did in the first (its padded model is the same)."""
+    fits = parse("core{back: H(90)[B]}")  # other faces and rotation, same structure as OTHER's
+    layout = batch.grown(None, [OTHER, SMALL])
+    key = jax.random.key(3)
+    simulate = simulator(SimConfig(), num_periods(QUICK["trial_seconds"], SimConfig()))
+    first = lsevo.learn([SMALL, OTHER], key=key, layout=layout, **QUICK)
+    compiled = simulate._cache_size()
+    second = lsevo.learn([fits, SMALL], key=key, layout=layout, **QUICK)
+    assert simulate._cache_size() == compiled
+    np.testing.assert_array_equal(second[1].best_params, first[0].best_params)
+    np.testing.assert_allclose(second[1].curve, first[0].curve, rtol=1e-6)
+    assert np.isfinite(second[0].curve).all() and second[0].body == fits
