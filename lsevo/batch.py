@@ -515,6 +515,16 @@ class PaddedBatch:
         return waste(self.costs, self.cost)
 
 
+def _reset_data(mx: mjx.Model, robots: int) -> mjx.Data:
+    """Each robot's reset state, stacked. Of a model's numeric (per-robot) fields mjx.make_data
+    reads qpos0 alone (mujoco-mjx 3.17; tests/test_batch.py compares it with make_data vmapped
+    over the robots): one robot's, broadcast, with every robot's qpos0. Vmapping make_data
+    instead checks the geom pairs in Python, seconds for a large union."""
+    one = mjx.make_data(jax.tree.map(lambda x: x[0], mx), device=jax.local_devices()[0])
+    data = jax.tree.map(lambda x: jnp.broadcast_to(x, (robots, *x.shape)), one)
+    return data.replace(qpos=mx.qpos0.astype(one.qpos.dtype))
+
+
 def _batch(
     bodies: Sequence[Module],
     cfg: SimConfig,
@@ -527,7 +537,7 @@ def _batch(
 ) -> PaddedBatch:
     """A PaddedBatch of these models, with the stacked mjx.Model and reset states."""
     mjx_model = _stack_models(models)
-    data0 = jax.vmap(partial(mjx.make_data, device=jax.local_devices()[0]))(mjx_model)
+    data0 = _reset_data(mjx_model, len(models))
     return PaddedBatch(
         tuple(bodies),
         cfg,

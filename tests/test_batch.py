@@ -225,3 +225,18 @@ def test_layouts_are_kept_where_the_bodies_fit_and_grow_where_they_do_not():
     assert batch.grown(None, [small, gecko]) == batch.compile([small, gecko]).layout
     with pytest.raises(ValueError, match=r"malformed layout at layout.children\[0\]"):
         batch.Layout.from_data({"parts": [], "children": [{"parts": 3}]})
+
+
+def test_reset_states_equal_make_data_of_every_robot():
+    """A batch's reset states (one robot's make_data, broadcast, with every robot's qpos0)
+    against mjx.make_data vmapped over the robots, field by field; robot 1's qpos0 is changed
+    (the bodies all start at the same pose) so that a broadcast of robot 0's would show."""
+    padded = batch.compile([parse(text) for text in ["core{front: H[B]}", *EXTRA]])
+    qpos0 = padded.mjx_model.qpos0.at[1, 2].add(0.5)
+    mx = padded.mjx_model.replace(qpos0=qpos0)
+    got, want = batch._reset_data(mx, 3), jax.vmap(mjx.make_data)(mx)
+    assert jax.tree.structure(got) == jax.tree.structure(want)
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        assert a.shape == b.shape and a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    assert got.qpos[1, 2] == padded.data0.qpos[1, 2] + 0.5
