@@ -60,6 +60,7 @@ capsule). The padding waste of a group is R * work(union) / sum of work(robot) -
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator, Sequence
@@ -202,6 +203,7 @@ class Cost:
         return self.dofs + self.contacts
 
 
+@functools.cache  # called for every slot of every candidate union (lsevo.batch.group)
 def _contacts(sig: Signature) -> int:
     """Candidate floor contacts of one part set (geoms with contype or conaffinity bit 1)."""
     return sum(FLOOR_CONTACTS.get(t, 1) for t, ct, ca in sig if (int(ct) | int(ca)) & 1)
@@ -475,11 +477,12 @@ def _canonical(mx: mjx.Model) -> mjx.Model:
     return mx.replace(**zero(mx, _UNREAD), _impl=mx._impl.replace(**zero(mx._impl, _UNREAD_IMPL)))
 
 
-def _stack_models(models: Sequence[mujoco.MjModel]) -> mjx.Model:
-    """One mjx.Model, leading axis = robot, of models that share their structure."""
+def _stack_models(models: Sequence[mujoco.MjModel]) -> tuple[mjx.Model, mjx.Model]:
+    """(the first robot's mjx.Model, one mjx.Model of all, leading axis = robot) of models that
+    share their structure."""
     first = _canonical(mjx.put_model(models[0], device=jax.local_devices()[0]))  # this process's
     _check_structure(first, models)
-    return _stack([_put(first, model) for model in models])
+    return first, _stack([_put(first, model) for model in models])
 
 
 @dataclass(frozen=True)
@@ -515,14 +518,16 @@ class PaddedBatch:
         return waste(self.costs, self.cost)
 
 
-def _reset_data(mx: mjx.Model, robots: int) -> mjx.Data:
-    """Each robot's reset state, stacked. Of a model's numeric (per-robot) fields mjx.make_data
-    reads qpos0 alone (mujoco-mjx 3.17; tests/test_batch.py compares it with make_data vmapped
-    over the robots): one robot's, broadcast, with every robot's qpos0. Vmapping make_data
-    instead checks the geom pairs in Python, seconds for a large union."""
-    one = mjx.make_data(jax.tree.map(lambda x: x[0], mx), device=jax.local_devices()[0])
-    data = jax.tree.map(lambda x: jnp.broadcast_to(x, (robots, *x.shape)), one)
-    return data.replace(qpos=mx.qpos0.astype(one.qpos.dtype))
+def _reset_data(first: mjx.Model, qpos0: np.ndarray) -> mjx.Data:
+    """The robots' reset states, stacked, from the first robot's model and every robot's qpos0
+    (robots, nq). Of a model's numeric (per-robot) fields mjx.make_data reads qpos0 alone
+    (mujoco-mjx 3.17; tests/test_batch.py compares it with make_data vmapped over the robots),
+    so one robot's is broadcast on the host. Vmapping make_data instead checks the geom pairs in
+    Python, seconds for a large union, and compiles an XLA op per new field shape."""
+    one = jax.tree.map(np.asarray, mjx.make_data(first, device=jax.local_devices()[0]))
+    data = jax.tree.map(lambda x: np.broadcast_to(x, (len(qpos0), *x.shape)), one)
+    data = data.replace(qpos=np.asarray(qpos0, one.qpos.dtype))
+    return jax.device_put(data, jax.local_devices()[0])
 
 
 def _batch(
@@ -536,8 +541,8 @@ def _batch(
     costs: Sequence[Cost],
 ) -> PaddedBatch:
     """A PaddedBatch of these models, with the stacked mjx.Model and reset states."""
-    mjx_model = _stack_models(models)
-    data0 = _reset_data(mjx_model, len(models))
+    first, mjx_model = _stack_models(models)
+    data0 = _reset_data(first, np.stack([model.qpos0 for model in models]))
     return PaddedBatch(
         tuple(bodies),
         cfg,

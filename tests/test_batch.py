@@ -234,7 +234,8 @@ def test_reset_states_equal_make_data_of_every_robot():
     padded = batch.compile([parse(text) for text in ["core{front: H[B]}", *EXTRA]])
     qpos0 = padded.mjx_model.qpos0.at[1, 2].add(0.5)
     mx = padded.mjx_model.replace(qpos0=qpos0)
-    got, want = batch._reset_data(mx, 3), jax.vmap(mjx.make_data)(mx)
+    first = jax.tree.map(lambda x: x[0], mx)
+    got, want = batch._reset_data(first, np.asarray(qpos0)), jax.vmap(mjx.make_data)(mx)
     assert jax.tree.structure(got) == jax.tree.structure(want)
     for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
         assert a.shape == b.shape and a.dtype == b.dtype
