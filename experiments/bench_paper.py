@@ -67,6 +67,25 @@ def schedule(cfg: config.ExperimentConfig) -> list[tuple[int, ...]]:
     return lanes
 
 
+def cached_schedule(cfg: config.ExperimentConfig, path: Path | None) -> list[tuple[int, ...]]:
+    """`schedule(cfg)`, read from `path` where it holds one for this config (it does not depend
+    on the device: a CPU can compute it for a GPU run), else computed and written there."""
+    if path is not None and path.exists():
+        saved = json.loads(path.read_text())
+        if saved["config"] == cfg.to_dict():
+            print(f"schedule: {len(saved['schedule'])} ticks, read from {path}")
+            return [tuple(lanes) for lanes in saved["schedule"]]
+        print(f"schedule: {path} holds another config's; computing it anew")
+    t0 = time.perf_counter()
+    ticks = schedule(cfg)
+    seconds = time.perf_counter() - t0
+    print(f"schedule: {len(ticks)} ticks ({seconds:.0f} s on {jax.devices()[0]})", flush=True)
+    if path is not None:
+        data = {"config": cfg.to_dict(), "seconds": seconds, "device": str(jax.devices()[0])}
+        path.write_text(json.dumps(data | {"schedule": ticks}) + "\n")
+    return ticks
+
+
 def end_to_end(cfg: config.ExperimentConfig) -> dict:
     """The slice through `lsevo.experiment.run`: totals and every tick's lanes and seconds."""
     with tempfile.TemporaryDirectory() as out:
@@ -227,6 +246,9 @@ def main() -> None:
     parser.add_argument(
         "--skip", default="", help="comma list of: slice, bound (and the schedule), cpu"
     )
+    parser.add_argument(
+        "--schedule", type=Path, help="JSON file caching the full protocol's tick schedule"
+    )
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     skip = set(filter(None, args.skip.split(",")))
@@ -250,9 +272,8 @@ def main() -> None:
     }
     save = lambda: args.out.write_text(json.dumps(result, indent=1))  # noqa: E731
     if "bound" not in skip:  # each phase saved as it ends: a killed run keeps the others
-        t0 = time.perf_counter()
-        result["schedule"] = schedule(full)
-        print(f"schedule: {len(result['schedule'])} ticks ({time.perf_counter() - t0:.0f} s)")
+        result["schedule"] = cached_schedule(full, args.schedule)
+        save()
         lanes = [int(x) for x in args.bound_lanes.split(",")]
         result["bound"] = physics_bound(engine, lanes, args.bound_seconds)
         save()

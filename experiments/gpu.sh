@@ -2,20 +2,21 @@
 # Every GPU measurement that docs/ waits for, the most wanted first, each under its own time
 # limit, results (JSON and a log) in DEST. For the device tool, carrying .wheels:
 #     bash experiments/gpu.sh "$OUT" [STAGE ...]
-# Stages (default: depth paper, 480 s of limits: a device call may take 600 s; then call again
-# with trial learners, 320 s): trial (bench_trial: MJX batch sizes, implicitfast
-# against RK4, MuJoCo C on every core), learners (bench_learners), paper (bench_paper: the
-# protocol's slice, the physics bound, the CPU baseline), fidelity (fidelity.py select: MJX
-# 60 s trials on 6 robots; run its reference phase on any CPU), padding (padding.py on 4
-# robots), depth (bench_depth: the tree barrier off and on, chains up to the snake's depth),
-# evolve (experiments/evolve.toml for 8 minutes, resuming results/evolve where a call carries
-# it; the directory comes back as evolve.tgz: unpack it into results/ and carry results/evolve
-# in the next call).
+# Stages (default: paper, 560 s of a device call's 600; measured on an H200 2026-12-15:
+# learners and the default trial rows, docs/performance.md): paper (bench_paper: the
+# protocol's slice, the physics bound, the CPU baseline; the tick schedule is read from
+# experiments/paper-schedule.json, computed on a CPU), trial (bench_trial: MJX batch sizes,
+# implicitfast against RK4, MuJoCo C on every core), learners (bench_learners), fidelity
+# (fidelity.py select: MJX 60 s trials on 6 robots; run its reference phase on any CPU),
+# padding (padding.py on 4 robots), depth (bench_depth: the tree barrier off and on, chains up
+# to the snake's depth), evolve (experiments/evolve.toml for 8 minutes, resuming
+# results/evolve where a call carries it; the directory comes back as evolve.tgz: unpack it
+# into results/ and carry results/evolve in the next call).
 # A stage's time limit is its variable LIMIT_<stage> in seconds.
 set -uo pipefail
 dest=${1:?usage: experiments/gpu.sh DEST [STAGE ...]}
 shift
-stages=("${@:-depth paper}")
+stages=("${@:-paper}")
 read -r -a stages <<<"${stages[*]}"
 cd "$(dirname "$0")/.."
 mkdir -p "$dest"
@@ -41,10 +42,10 @@ for s in "${stages[@]}"; do
       --c-trials 64 --setting 'integrator = "RK4"' --out "$dest/bench_trial.json" ;;
     learners) stage learners 120 python3 experiments/bench_learners.py --repeats 3 \
       --out "$dest/bench_learners.json" ;;
-    paper) stage paper 330 python3 experiments/bench_paper.py --repetitions 1 --budget 55 \
-      --trial-seconds 5 --max-waste inf --bound-lanes 1024,16384 --bound-seconds 5 \
-      --out "$dest/bench_paper.json" ;;
-    depth) stage depth 150 python3 experiments/bench_depth.py --robots spider,snake --chains 4,6,7 \
+    paper) stage paper 560 python3 experiments/bench_paper.py --repetitions 1 --budget 55 \
+      --trial-seconds 5 --max-waste inf --bound-lanes 1024,8192 --bound-seconds 1 \
+      --schedule experiments/paper-schedule.json --out "$dest/bench_paper.json" ;;
+    depth) stage depth 150 python3 experiments/bench_depth.py --robots snake,spider --chains 7 \
       --batch 1024 --seconds 0.125 --out "$dest/bench_depth.json" ;;
     fidelity) stage fidelity 400 python3 experiments/fidelity.py select --candidates 128 \
       --out "$dest/fidelity_select.json" ;;
