@@ -64,6 +64,8 @@ def schedule(cfg: config.ExperimentConfig) -> list[tuple[int, ...]]:
         requests = np.asarray(counts) * cfg.repetitions
         lanes.append(tuple(lane_count(int(c), cfg.lane_growth) for c in requests))
         tick += 1
+        if tick % 50 == 0:
+            print(f"schedule: {tick} ticks, {engine.finished(states)} runs finished", flush=True)
     return lanes
 
 
