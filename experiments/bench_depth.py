@@ -16,10 +16,10 @@ import argparse
 import json
 import os
 import platform
-import time
 
 import jax
 import numpy as np
+from bench_trial import timed  # this script's folder is on sys.path
 
 from lsevo import robots
 from lsevo.body import Module, hinge_paths
@@ -54,12 +54,9 @@ def measure(name: str, body: Module, args: argparse.Namespace) -> dict:
         os.environ["LSEVO_TREE_BARRIER"] = mode
         trial = make_trial(body, cfg, args.seconds)  # a new jit: traced under this mode
         params = jax.random.uniform(jax.random.key(0), (args.batch, trial.network.num_params))
-        t0 = time.perf_counter()
-        jax.block_until_ready(trial(params))
-        first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        speeds[mode] = np.asarray(jax.block_until_ready(trial(params)))
-        wall = time.perf_counter() - t0
+        first, _ = timed(trial, params)
+        wall, out = timed(trial, params)
+        speeds[mode] = np.asarray(out)
         row[mode] = {"compile_s": first - wall, "wall_s": wall, "ms_per_step": 1e3 * wall / steps}
         print(f"  {name} barrier {mode}: {row[mode]['ms_per_step']:.3f} ms/step", flush=True)
     row["max_speed_diff"] = float(np.nanmax(np.abs(speeds["on"] - speeds["off"])))

@@ -28,7 +28,8 @@ from lsevo.model import SimConfig
 from lsevo.trial import make_trial, speeds_c
 
 
-def _timed(fn, *args) -> tuple[float, object]:
+def timed(fn, *args) -> tuple[float, object]:
+    """(wall seconds of fn(*args) until its result is ready, the result)."""
     t0 = time.perf_counter()
     out = jax.block_until_ready(fn(*args))
     return time.perf_counter() - t0, out
@@ -41,8 +42,8 @@ def measure(body, cfg: SimConfig, args: argparse.Namespace) -> list[dict]:
     rows = []
     for batch in (int(b) for b in args.batches.split(",")):
         params = jax.random.uniform(jax.random.key(batch), (batch, d))
-        first, _ = _timed(trial, params)
-        wall, speeds = _timed(trial, params)
+        first, _ = timed(trial, params)
+        wall, speeds = timed(trial, params)
         rows.append(
             {
                 "engine": "mjx",
@@ -56,7 +57,7 @@ def measure(body, cfg: SimConfig, args: argparse.Namespace) -> list[dict]:
         )
     params = np.asarray(jax.random.uniform(jax.random.key(0), (args.c_trials, d)))
     for threads in sorted({1, os.cpu_count() or 1}):
-        wall, _ = _timed(
+        wall, _ = timed(
             lambda p, t=threads: speeds_c(body, p, cfg, args.seconds, threads=t), params
         )
         rows.append(

@@ -23,12 +23,11 @@ copies (`to_host`) gather the shards of all processes.
 
 from __future__ import annotations
 
-import functools
 import itertools
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import partial
+from functools import cache, partial
 from typing import Any, NamedTuple
 
 import jax
@@ -131,7 +130,7 @@ def _sim_batches(
     ]
 
 
-@functools.cache
+@cache
 def simulator(cfg: SimConfig, periods: int) -> Any:
     """The jitted simulation of lanes: (model, data0, wiring, hinge_index, slots, params) ->
     speeds (cm/s), lane i running params[i] on robot slots[i] of a padded batch (stacked
@@ -146,11 +145,6 @@ def simulator(cfg: SimConfig, periods: int) -> Any:
         return jax.vmap(lane)(slots, params)
 
     return jax.jit(lanes)
-
-
-def _order(valid: jax.Array, lanes: int) -> jax.Array:
-    """Indices of the first `lanes` rows, real requests (valid) first, in their order."""
-    return jnp.argsort(~valid, stable=True)[:lanes]
 
 
 def _where_asked(asked: jax.Array, told: Any, state: Any) -> Any:
@@ -289,7 +283,8 @@ class Engine:
             jax.tree.map(lambda x: _put(x, replicated), sim.args) for sim in self.sims
         ]
         self.ask = jax.jit(self._ask_all)
-        self._tell = {}
+        self._scatter_tell = jax.jit(self._told)  # traced anew where other batches ran
+        self._gather: dict[tuple[int, ...], Any] = {}  # the jitted _lanes per lane counts
         self._compiled: dict[Any, Any] = {}  # executables per call signature (jax.distributed)
 
     def _sharding(self, size: int) -> NamedSharding:
@@ -336,7 +331,8 @@ class Engine:
 
     def _lanes(self, lanes: tuple[int, ...], xs, masks):
         """Per padded batch with requests: (robot slots, parameter rows) of its first
-        lanes[s] real requests, lanes sharded over the devices; jitted per lane counts."""
+        lanes[s] real requests, lanes sharded over the devices, and the rows they came from
+        (for `_told`); jitted per lane counts."""
         out = []
         for s, count in enumerate(lanes):
             if not count:
@@ -355,25 +351,26 @@ class Engine:
             slots = jnp.concatenate(
                 [jnp.repeat(self.groups[k].robot_slots, xs[k].shape[1]) for k in members]
             )
-            order = _order(jnp.concatenate([masks[k].reshape(-1) for k in members]), count)
+            valid = jnp.concatenate([masks[k].reshape(-1) for k in members])
+            order = jnp.argsort(~valid, stable=True)[:count]  # real requests first, in order
             sharding = self._sharding(count)
             out.append(
                 (
                     jax.lax.with_sharding_constraint(slots[order], sharding),
                     jax.lax.with_sharding_constraint(params[order], sharding),
+                    order,
                 )
             )
         return out
 
-    def _told(self, lanes: tuple[int, ...], states, xs, masks, speeds):
-        """Every group's fitness rows from the lanes' speeds, and the told states."""
+    def _told(self, states, xs, masks, orders, speeds):
+        """Every group's fitness rows from the lanes' speeds (lane i of padded batch s ran row
+        orders[s][i]), and the told states."""
         fitness: list[Any] = [None] * len(self.groups)
-        for s, count in enumerate(lanes):
-            members = self.groups_of[s]
-            valid = jnp.concatenate([masks[k].reshape(-1) for k in members])
-            rows = jnp.full(valid.shape, jnp.nan)
-            if count:
-                rows = rows.at[_order(valid, count)].set(speeds[s])
+        for s, members in enumerate(self.groups_of):
+            rows = jnp.full(sum(masks[k].size for k in members), jnp.nan)
+            if orders[s] is not None:
+                rows = rows.at[orders[s]].set(speeds[s])
             start = 0
             for k in members:
                 size = masks[k].size
@@ -406,19 +403,16 @@ class Engine:
         used = to_host([s.progress.used for s in states])
         xs, masks, asked_states, counts = self._synced(self.ask, states, jnp.int32(tick))
         lanes = tuple(lane_count(int(c), self.cfg.lane_growth) for c in to_host(counts))
-        if lanes not in self._tell:
-            self._tell[lanes] = (
-                jax.jit(partial(self._lanes, lanes)),
-                jax.jit(partial(self._told, lanes)),
-            )
-        gather, told = self._tell[lanes]
-        requests = self._synced(gather, xs, masks)
+        if lanes not in self._gather:
+            self._gather[lanes] = jax.jit(partial(self._lanes, lanes))
+        requests = self._synced(self._gather[lanes], xs, masks)
         simulate = simulator(self.cfg.sim, self.periods)
         speeds = [
-            None if r is None else self._synced(simulate, *self._sim_args[s], *r)
+            None if r is None else self._synced(simulate, *self._sim_args[s], *r[:2])
             for s, r in enumerate(requests)
         ]
-        states, fitness = self._synced(told, asked_states, xs, masks, speeds)
+        orders = [None if r is None else r[2] for r in requests]
+        states, fitness = self._synced(self._scatter_tell, asked_states, xs, masks, orders, speeds)
         rows = self._rows(used, *to_host((xs, masks, fitness)))
         return states, rows, lanes
 

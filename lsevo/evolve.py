@@ -306,6 +306,8 @@ def read_generations(out: str | Path) -> list[dict[str, Any]]:
             record = json.loads(path.read_text())
             if record["generation"] != number:
                 raise ValueError(f"holds generation {record['generation']}")
+            if "layout" in record:
+                batch.Layout.from_data(record["layout"])
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise ExperimentError(f"{path}: damaged generation file ({e})") from e
         records.append(record)
@@ -376,13 +378,9 @@ def _layout(cfg: EvolveConfig, records: list[dict[str, Any]], bodies: list[Modul
     """The padded layout of a generation's learning (union "grow"), or None ("group")."""
     if cfg.union == "group":
         return None
-    previous = records[-1].get("layout") if records else None
+    previous = records[-1].get("layout") if records else None  # checked by read_generations
     if previous is not None:
-        where = f"generation {records[-1]['generation']}: layout"
-        try:
-            previous = batch.Layout.from_data(previous, where)
-        except ValueError as e:
-            raise ExperimentError(str(e)) from e
+        previous = batch.Layout.from_data(previous)
     return batch.grown(previous, bodies, config.sim_config(cfg.simulation), cfg.max_growth)
 
 

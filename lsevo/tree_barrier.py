@@ -9,7 +9,9 @@ on the carry between levels stops that fusion and changes no value beyond roundi
 
 `install()` (run by `lsevo.model` on import) wraps `body_tree` once. LSEVO_TREE_BARRIER
 chooses where the barrier applies: "cpu" (default: when JAX's default backend is the CPU),
-"on" or "off". Whether GPUs need it is measured by `experiments/bench_depth.py`.
+"on" or "off". GPUs do not need it: on an H200 a step at depth 7 cost 1.5 times one at depth
+4, and the barrier made steps 1 to 6 % slower (`experiments/bench_depth.py`, batch 1,024,
+docs/performance.md).
 """
 
 from __future__ import annotations

@@ -147,6 +147,16 @@ def test_with_union_grow_each_generation_learns_on_the_last_layout_grown_to_fit(
     at_zero, at_one, at_inf = json.loads((tmp_path / "layouts.json").read_text())
     assert at_one["new_layouts"] == changes and at_one["generations"] == len(records)
     assert at_zero["cost_ratio_max"] == 1.0 and at_inf["new_layouts"] <= changes
+    # A damaged layout is an error naming the file, before any learning; the run is kept.
+    path = out / "generations" / "gen-0002.json"
+    record = json.loads(path.read_text())
+    record["layout"]["children"] = "three"
+    path.write_text(json.dumps(record))
+    (out / "generations" / "gen-0003.json").unlink()  # so that a rerun would learn again
+    calls = len(learn.calls)
+    with pytest.raises(ExperimentError, match=r"gen-0002.json: damaged generation file .*layout"):
+        evolve.run(config(engine__union="grow"), out, learn_fn=learn, log=print)
+    assert len(learn.calls) == calls and len(list((out / "generations").iterdir())) == 3
 
 
 def test_by_default_each_generation_is_grouped_anew(whole):
