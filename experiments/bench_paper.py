@@ -89,19 +89,27 @@ def cached_schedule(cfg: config.ExperimentConfig, path: Path | None) -> list[tup
 
 
 def end_to_end(cfg: config.ExperimentConfig) -> dict:
-    """The slice through `lsevo.experiment.run`: totals and every tick's lanes and seconds."""
+    """The slice through `lsevo.experiment.run`, its phases timed: totals, every tick's lanes,
+    seconds and phases, and the phases' seconds summed over the steady (compiled) ticks."""
     with tempfile.TemporaryDirectory() as out:
-        done = experiment.run(cfg, out, show_progress=False)
+        done = experiment.run(cfg, out, show_progress=False, profile=True)
+    ticks = [
+        {"tick": t.tick, "lanes": list(t.lanes), "evals": t.evaluations, "s": t.seconds}
+        | {"phases": t.phases}
+        for t in done.tick_log
+    ]
+    phases: dict[str, float] = {}
+    for t in steady(ticks)[0]:
+        for name, seconds in t["phases"].items():
+            phases[name] = phases.get(name, 0.0) + seconds
     return {
         "wall_s": done.wall_s,
         "trials": done.evaluations,
         "sim_s_per_s": done.evaluations * cfg.trial_seconds / done.wall_s,
         "trials_per_s": done.evaluations / done.wall_s,
         "lane_utilisation": done.lane_utilisation,
-        "ticks": [
-            {"tick": t.tick, "lanes": list(t.lanes), "evals": t.evaluations, "s": t.seconds}
-            for t in done.tick_log
-        ],
+        "steady_phases_s": phases,
+        "ticks": ticks,
     }
 
 
@@ -335,6 +343,11 @@ def _summarise(result: dict, full: config.ExperimentConfig, part: config.Experim
                 f"| compile per lane tuple | {compile_s:.0f} s x {distinct} in the full protocol |"
             )
             rows.append(f"| full protocol, extrapolated | {_duration(full_s)} |")
+        total = sum(e2e["steady_phases_s"].values())
+        rows += [
+            f"| compiled ticks' time in {name} | {seconds / total:.1%} ({seconds:.1f} s) |"
+            for name, seconds in e2e["steady_phases_s"].items()
+        ]
     if "cpu" in result:
         cpu = result["cpu"]
         rows.append(f"| MuJoCo C, {cpu['threads']} threads | {cpu['sim_s_per_s']:,.0f} sim s/s |")

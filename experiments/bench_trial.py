@@ -56,7 +56,7 @@ def measure(body, cfg: SimConfig, args: argparse.Namespace) -> list[dict]:
             }
         )
     params = np.asarray(jax.random.uniform(jax.random.key(0), (args.c_trials, d)))
-    for threads in sorted({1, os.cpu_count() or 1}):
+    for threads in sorted({1, os.cpu_count() or 1}) if args.c_trials else ():
         wall, _ = timed(
             lambda p, t=threads: speeds_c(body, p, cfg, args.seconds, threads=t), params
         )
@@ -79,7 +79,9 @@ def main() -> None:
     parser.add_argument("--robot", default="spider")
     parser.add_argument("--batches", default="1,64,512,4096")
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--c-trials", type=int, default=32, help="trials for the MuJoCo C runs")
+    parser.add_argument(
+        "--c-trials", type=int, default=32, help="trials for the MuJoCo C runs (0: none)"
+    )
     parser.add_argument(
         "--setting",
         dest="settings",
@@ -113,8 +115,12 @@ def main() -> None:
         "host": platform.node(),
         "cpu_count": os.cpu_count(),
         "jax": jax.__version__,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
-    print(f"\n{args.robot}, {args.seconds:g} s trials, JAX {meta['jax']}")
+    print(
+        f"\n{args.robot}, {args.seconds:g} s trials, JAX {meta['jax']}, "
+        f"XLA_FLAGS {meta['xla_flags']!r}"
+    )
     print("| setting | engine | device | batch | compile (s) | wall (s) | sim s / wall s |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:

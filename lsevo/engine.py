@@ -24,6 +24,7 @@ copies (`to_host`) gather the shards of all processes.
 from __future__ import annotations
 
 import itertools
+import time
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -222,6 +223,22 @@ def lane_count(requests: int, growth: int = 2) -> int:
     return lanes if requests else 0
 
 
+class PhaseClock:
+    """Wall seconds per phase of a tick, added into `timer` (None: no timing, no waiting).
+    Timing waits for each phase's results, so phases that would overlap run one by one."""
+
+    def __init__(self, timer: dict[str, float] | None):
+        self.timer, self.last = timer, time.perf_counter()
+
+    def __call__(self, phase: str, results: Any = None) -> None:
+        if self.timer is None:
+            return
+        jax.block_until_ready(results)
+        now = time.perf_counter()
+        self.timer[phase] = self.timer.get(phase, 0.0) + now - self.last
+        self.last = now
+
+
 class Engine:
     """The static plan of an experiment and its jitted tick functions."""
 
@@ -398,22 +415,30 @@ class Engine:
         _barrier()
         return self._compiled[key](*args)
 
-    def tick(self, states: list[Any], tick: int):
-        """One ask / simulate / tell round: (states, rows of this tick as a DataFrame)."""
+    def tick(self, states: list[Any], tick: int, timer: dict[str, float] | None = None):
+        """One ask / simulate / tell round: (states, rows of this tick as a DataFrame, lanes
+        per padded batch). With a `timer`, adds the wall seconds of each phase (ask, lanes,
+        simulate, tell, rows) into it."""
+        clock = PhaseClock(timer)
         used = to_host([s.progress.used for s in states])
         xs, masks, asked_states, counts = self._synced(self.ask, states, jnp.int32(tick))
         lanes = tuple(lane_count(int(c), self.cfg.lane_growth) for c in to_host(counts))
+        clock("ask")
         if lanes not in self._gather:
             self._gather[lanes] = jax.jit(partial(self._lanes, lanes))
         requests = self._synced(self._gather[lanes], xs, masks)
+        clock("lanes", requests)
         simulate = simulator(self.cfg.sim, self.periods)
         speeds = [
             None if r is None else self._synced(simulate, *self._sim_args[s], *r[:2])
             for s, r in enumerate(requests)
         ]
+        clock("simulate", speeds)
         orders = [None if r is None else r[2] for r in requests]
         states, fitness = self._synced(self._scatter_tell, asked_states, xs, masks, orders, speeds)
+        clock("tell", (states, fitness))
         rows = self._rows(used, *to_host((xs, masks, fitness)))
+        clock("rows")
         return states, rows, lanes
 
     def _rows(self, used, xs, masks, fitness) -> pd.DataFrame:

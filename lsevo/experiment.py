@@ -32,7 +32,7 @@ import numpy as np
 
 from lsevo import results
 from lsevo.config import ExperimentConfig, sim_config
-from lsevo.engine import Engine, any_process, is_key, to_host
+from lsevo.engine import Engine, PhaseClock, any_process, is_key, to_host
 
 CHECKPOINT = "checkpoint.json"
 
@@ -42,12 +42,14 @@ class ExperimentError(ValueError):
 
 
 class TickStat(NamedTuple):
-    """One tick as it ran: lanes per padded batch, evaluations stored, wall seconds."""
+    """One tick as it ran: lanes per padded batch, evaluations stored, wall seconds, and with
+    `run(profile=True)` the seconds of each phase (Engine.tick's, then store)."""
 
     tick: int
     lanes: tuple[int, ...]
     evaluations: int
     seconds: float
+    phases: dict[str, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -238,8 +240,11 @@ def _progress(
     )
 
 
-def run(cfg: ExperimentConfig, out: str | Path, show_progress: bool = True) -> Summary:
-    """Start or resume the experiment `cfg` in `out`.
+def run(
+    cfg: ExperimentConfig, out: str | Path, show_progress: bool = True, profile: bool = False
+) -> Summary:
+    """Start or resume the experiment `cfg` in `out`; `profile` times every tick's phases
+    (waiting for each, so the run is a little slower) into its TickStat.
 
     Under jax.distributed every process calls this with the same arguments (`out` on a shared
     file system); the first process writes the directory, all of them compute.
@@ -258,8 +263,9 @@ def run(cfg: ExperimentConfig, out: str | Path, show_progress: bool = True) -> S
     finished = engine.finished(states)  # every process computes it: a collective
     try:
         while finished < len(engine.runs) and tick < engine.max_ticks:
-            started = time.perf_counter()
-            states, rows, lanes = engine.tick(states, tick)
+            started, phases = time.perf_counter(), {} if profile else None
+            states, rows, lanes = engine.tick(states, tick, phases)
+            clock = PhaseClock(phases)
             if len(rows):
                 name = f"tick-{tick:06d}.parquet"
                 if first:
@@ -269,7 +275,8 @@ def run(cfg: ExperimentConfig, out: str | Path, show_progress: bool = True) -> S
             if (tick + 1) % cfg.checkpoint_every == 0 or stop.agreed():
                 _save_state(out, tick, states, parts)
                 saved = tick
-            log.append(TickStat(tick, lanes, len(rows), time.perf_counter() - started))
+            clock("store")
+            log.append(TickStat(tick, lanes, len(rows), time.perf_counter() - started, phases))
             finished = engine.finished(states)
             if show_progress:
                 wall = time.perf_counter() - t0

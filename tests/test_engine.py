@@ -121,6 +121,16 @@ def test_rerun_of_a_finished_experiment_adds_nothing(tiny, uninterrupted):
     pd.testing.assert_frame_equal(_evaluations(uninterrupted), before)
 
 
+def test_profiled_run_times_every_phase_and_changes_no_result(tiny, uninterrupted, tmp_path):
+    done = experiment.run(config.load(tiny), tmp_path / "profiled", False, profile=True)
+    pd.testing.assert_frame_equal(_evaluations(tmp_path / "profiled"), _evaluations(uninterrupted))
+    for t in done.tick_log:
+        assert list(t.phases) == ["ask", "lanes", "simulate", "tell", "rows", "store"]
+        assert all(s >= 0 for s in t.phases.values())
+        assert sum(t.phases.values()) <= t.seconds
+    assert experiment.run(config.load(tiny), tmp_path / "plain", False).tick_log[0].phases is None
+
+
 def _assert_like_one_device(out: Path, uninterrupted: Path) -> None:
     """The same evaluations as the one-device run: XLA compiles the per-device program for a
     quarter of the lanes, with other float32 rounding (~1e-6); gait dynamics are chaotic, so
