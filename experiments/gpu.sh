@@ -9,7 +9,7 @@
 # implicitfast against RK4, MuJoCo C on every core), learners (bench_learners), fidelity
 # (fidelity.py select: MJX 60 s trials on 6 robots; run its reference phase on any CPU),
 # padding (padding.py on 4 robots), depth (bench_depth: the tree barrier off and on, chains up
-# to the snake's depth), latency (small batches under XLA's CUDA-graph flags), evolve
+# to the snake's depth), latency (small batches: loop unrolling, XLA's CUDA-graph flags), evolve
 # (experiments/evolve.toml for 8 minutes, resuming
 # results/evolve where a call carries it; the directory comes back as evolve.tgz: unpack it
 # into results/ and carry results/evolve in the next call).
@@ -46,15 +46,16 @@ for s in "${stages[@]}"; do
     paper) stage paper 560 python3 experiments/bench_paper.py --repetitions 1 --budget 55 \
       --trial-seconds 5 --max-waste inf --bound-lanes 1024,8192 --bound-seconds 1 \
       --schedule experiments/paper-schedule.json --out "$dest/bench_paper.json" ;;
-    latency)  # small batches are latency-bound (BO's tail): XLA's CUDA-graph options
+    latency)  # small batches are latency-bound (BO's tail): loop unrolling, XLA's CUDA graphs
       i=0
-      for flags in "--xla_gpu_triton_gemm_any=true" \
-        "--xla_gpu_triton_gemm_any=true --xla_gpu_enable_command_buffer=" \
-        "--xla_gpu_triton_gemm_any=true --xla_gpu_graph_min_graph_size=1 --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
-        "--xla_gpu_triton_gemm_any=true --xla_gpu_enable_while_loop_double_buffering=true"; do
+      for flags in "" "--xla_gpu_enable_command_buffer=" \
+        "--xla_gpu_graph_min_graph_size=1 --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
+        "--xla_gpu_enable_while_loop_double_buffering=true"; do
         i=$((i + 1))
-        XLA_FLAGS=$flags stage latency 60 python3 experiments/bench_trial.py --batches 16,256 \
-          --seconds 5 --c-trials 0 --out "$dest/bench_latency_$i.json"
+        unroll=() && [ $i = 1 ] && unroll=(--setting "unroll = 5")
+        XLA_FLAGS="--xla_gpu_triton_gemm_any=true $flags" stage latency 100 python3 \
+          experiments/bench_trial.py --batches 32,512 --seconds 5 --c-trials 0 "${unroll[@]}" \
+          --out "$dest/bench_latency_$i.json"
       done ;;
     depth) stage depth 150 python3 experiments/bench_depth.py --robots snake,spider --chains 7 \
       --batch 1024 --seconds 0.125 --out "$dest/bench_depth.json" ;;

@@ -69,6 +69,9 @@ class SimConfig:
     armature: float = 0.002
     control_period: float = 0.125  # s, the CPG / motor update (8 Hz)
     start_height: float = 0.001  # gap (m) between the lowest box and the floor at reset
+    # physics steps per loop iteration within a control period (lax.scan's unroll): fewer loop
+    # round trips for a longer compile; the same physics (docs/performance.md, "Latency")
+    unroll: int = 1
 
     def __post_init__(self) -> None:
         ratio = self.control_period / self.timestep
@@ -79,6 +82,11 @@ class SimConfig:
             )
         if self.integrator not in ("RK4", "Euler", "implicitfast"):
             raise ValueError(f"SimConfig: unknown integrator {self.integrator!r}")
+        if not 1 <= self.unroll <= self.substeps:
+            raise ValueError(
+                f"SimConfig: unroll {self.unroll} must be between 1 and the {self.substeps} "
+                "physics steps of a control period"
+            )
         if self.collision not in ("spheres", "boxes"):
             raise ValueError(
                 f"SimConfig: collision must be 'spheres' or 'boxes', not {self.collision!r}"

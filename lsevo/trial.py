@@ -66,7 +66,7 @@ def period_step(
         return (mjx.step(mx, data.replace(ctrl=ctrl)), setpoint, target), None
 
     (data, setpoint, _), _ = jax.lax.scan(
-        physics, (data, setpoint, target), None, length=cfg.substeps
+        physics, (data, setpoint, target), None, length=cfg.substeps, unroll=cfg.unroll
     )
     return data, setpoint
 

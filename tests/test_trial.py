@@ -4,7 +4,8 @@ import jax
 import numpy as np
 import pytest
 
-from lsevo import robots
+from lsevo import cpg, robots
+from lsevo.body import parse
 from lsevo.model import SimConfig
 from lsevo.trial import make_trial, num_periods, speeds_c
 
@@ -62,3 +63,13 @@ def test_trial_length_must_be_whole_control_periods():
     assert num_periods(60.0, SimConfig()) == 480
     with pytest.raises(ValueError, match="multiple of the control period"):
         num_periods(1.01, SimConfig())
+
+
+def test_unrolled_physics_loop_gives_the_same_speeds():
+    body = parse("core{front: H[B], back: H[B]}")
+    params = jax.random.uniform(jax.random.key(1), (3, cpg.network(body).num_params))
+    plain = make_trial(body, SimConfig(), 0.5)(params)
+    unrolled = make_trial(body, SimConfig(unroll=5), 0.5)(params)
+    np.testing.assert_allclose(unrolled, plain, rtol=1e-5)
+    with pytest.raises(ValueError, match="unroll 26 must be between 1 and the 25"):
+        SimConfig(unroll=26)
