@@ -41,12 +41,13 @@ from lsevo.trial import make_trial, speeds_c
 ROBOTS = "spider,gecko,snake,babya,insect,penguin"
 
 
-def _fast_trial(body, seconds: float, engine: str):
-    """(params -> speeds, d) under lsevo's fast settings, on MJX or in MuJoCo C."""
+def _trial(body, cfg: SimConfig, seconds: float, engine: str):
+    """params -> speeds (cm/s, numpy) under `cfg`, on MJX (the default JAX device) or in
+    MuJoCo C."""
     if engine == "mjx":
-        trial = make_trial(body, SimConfig(), seconds)
-        return trial, trial.network.num_params
-    return (lambda p: speeds_c(body, p, SimConfig(), seconds)), cpg.network(body).num_params
+        trial = make_trial(body, cfg, seconds)
+        return lambda p: np.asarray(trial(p), dtype=float)
+    return lambda p: speeds_c(body, p, cfg, seconds)
 
 
 def run_select(args: argparse.Namespace) -> None:
@@ -56,7 +57,11 @@ def run_select(args: argparse.Namespace) -> None:
     key = jax.random.key(args.seed)
     for name in args.robots.split(","):
         t0 = time.time()
-        trial, d = _fast_trial(robots.load(name), args.seconds, args.engine)
+        body = robots.load(name)
+        trial, d = (
+            _trial(body, SimConfig(), args.seconds, args.engine),
+            cpg.network(body).num_params,
+        )
         key, k_cand, k_nudge, k_fill = jax.random.split(key, 4)
         cand = np.asarray(jax.random.uniform(k_cand, (args.candidates, d)))
         cand_speed = np.asarray(trial(cand))
@@ -155,15 +160,17 @@ def forwards_per_second(cfg: SimConfig) -> float:
 
 
 def run_settings(args: argparse.Namespace) -> None:
-    """MuJoCo C under each `--try` setting (and the fast default, which must reproduce the
-    reference file's own fast-settings column) on the selected controllers."""
+    """MuJoCo C (or MJX, `--engine mjx`) under each `--try` setting and the fast default on the
+    selected controllers; MuJoCo C's default must reproduce the reference file's own
+    fast-settings column."""
     selected, reference = _read(args.selected), _read(args.reference)
     if set(selected["robots"]) != set(reference["robots"]) or (
         selected["seconds"] != reference["seconds"]
     ):
         raise SystemExit(f"{args.selected} and {args.reference} cover different trials")
     settings = [{}, *args.settings]
-    out = {"seconds": selected["seconds"], "settings": []}
+    device = str(jax.devices()[0]) if args.engine == "mjx" else "MuJoCo C (CPU)"
+    out = {"seconds": selected["seconds"], "engine": args.engine, "device": device, "settings": []}
     for changes in settings:
         cfg = sim_config(changes)
         rows, wall, simulated = {}, 0.0, 0.0
@@ -171,13 +178,16 @@ def run_settings(args: argparse.Namespace) -> None:
             params = np.asarray(chosen["params"])
             ref = np.asarray(reference["robots"][name]["reference"])
             t0 = time.perf_counter()
-            speeds = speeds_c(robots.load(name), params, cfg, selected["seconds"])
+            speeds = _trial(robots.load(name), cfg, selected["seconds"], args.engine)(params)
             wall += time.perf_counter() - t0
             simulated += len(params) * selected["seconds"]
             rows[name] = _summary(ref, speeds) | {"speeds": speeds.tolist()}
-            if not changes and abs(
-                rows[name]["mean"] - reference["robots"][name]["c_fast"]["mean"]
-            ) > 1e-9 * abs(rows[name]["mean"]):
+            if (
+                args.engine == "c"
+                and not changes
+                and abs(rows[name]["mean"] - reference["robots"][name]["c_fast"]["mean"])
+                > 1e-9 * abs(rows[name]["mean"])
+            ):
                 raise SystemExit(
                     f"{name}: the default settings do not reproduce {args.reference}'s fast "
                     f"column; the controllers of {args.selected} are not the ones it measured"
@@ -187,7 +197,7 @@ def run_settings(args: argparse.Namespace) -> None:
             {
                 "changes": changes,
                 "forwards_per_s": forwards_per_second(cfg),
-                "c_sim_s_per_s": simulated / wall,
+                "sim_s_per_s": simulated / wall,  # MJX: compilation included
                 "median_abs_rel_diff": med,
                 "min_spearman": min(r["spearman"] for r in rows.values()),
                 "unstable": sum(r["unstable"] for r in rows.values()),
@@ -199,7 +209,7 @@ def run_settings(args: argparse.Namespace) -> None:
             json.dump(out, f, indent=1)
     names = list(selected["robots"])
     print(
-        "\n| setting | forward passes / sim s | MuJoCo C sim s / s | "
+        f"\n{device}\n| setting | forward passes / sim s | sim s / s | "
         + " | ".join(names)
         + " | median abs diff | min Spearman | unstable |"
     )
@@ -208,7 +218,7 @@ def run_settings(args: argparse.Namespace) -> None:
         diffs = " | ".join(f"{row['robots'][n]['rel_diff']:+.1%}" for n in names)
         print(
             f"| {setting_label(row['changes'])} | {row['forwards_per_s']:.0f} "
-            f"| {row['c_sim_s_per_s']:.0f} | {diffs} "
+            f"| {row['sim_s_per_s']:.0f} | {diffs} "
             f"| {row['median_abs_rel_diff']:.1%} | {row['min_spearman']:.2f} "
             f"| {row['unstable']} |"
         )
@@ -231,7 +241,8 @@ def main() -> None:
     p.add_argument("selected", help="output of the select phase")
     p.add_argument("--out", required=True)
     p.set_defaults(func=run_reference)
-    p = sub.add_parser("settings", help="other settings in MuJoCo C against the reference")
+    p = sub.add_parser("settings", help="other settings against the reference")
+    p.add_argument("--engine", choices=("mjx", "c"), default="c")
     p.add_argument("selected", help="output of the select phase")
     p.add_argument("reference", help="output of the reference phase on the same controllers")
     p.add_argument("--try", dest="settings", type=simulation_setting, action="append", default=[])

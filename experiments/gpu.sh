@@ -7,7 +7,8 @@
 # protocol's slice, the physics bound, the CPU baseline; the tick schedule is read from
 # experiments/paper-schedule.json, computed on a CPU), trial (bench_trial: MJX batch sizes,
 # implicitfast against RK4, MuJoCo C on every core), learners (bench_learners), fidelity
-# (fidelity.py select: MJX 60 s trials on 6 robots; run its reference phase on any CPU),
+# (fidelity.py settings --engine mjx: MJX 60 s trials of the 150 controllers of
+# docs/fidelity-c-60s.json, against its MuJoCo C reference),
 # padding (padding.py on 4 robots), depth (bench_depth: the tree barrier off and on, chains up
 # to the snake's depth), latency (small batches: loop unrolling, XLA's CUDA-graph flags), evolve
 # (experiments/evolve.toml for 8 minutes, resuming
@@ -49,18 +50,17 @@ for s in "${stages[@]}"; do
     latency)  # small batches are latency-bound (BO's tail): loop unrolling, XLA's CUDA graphs
       i=0
       for flags in "" "--xla_gpu_enable_command_buffer=" \
-        "--xla_gpu_graph_min_graph_size=1 --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
-        "--xla_gpu_enable_while_loop_double_buffering=true"; do
+        "--xla_gpu_graph_min_graph_size=1 --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE"; do
         i=$((i + 1))
         unroll=() && [ $i = 1 ] && unroll=(--setting "unroll = 5")
-        XLA_FLAGS="--xla_gpu_triton_gemm_any=true $flags" stage latency 100 python3 \
+        XLA_FLAGS="--xla_gpu_triton_gemm_any=true $flags" stage latency 90 python3 \
           experiments/bench_trial.py --batches 32,512 --seconds 5 --c-trials 0 "${unroll[@]}" \
           --out "$dest/bench_latency_$i.json"
       done ;;
     depth) stage depth 150 python3 experiments/bench_depth.py --robots snake,spider --chains 7 \
       --batch 1024 --seconds 0.125 --out "$dest/bench_depth.json" ;;
-    fidelity) stage fidelity 400 python3 experiments/fidelity.py select --candidates 128 \
-      --out "$dest/fidelity_select.json" ;;
+    fidelity) stage fidelity 280 python3 experiments/fidelity.py settings --engine mjx \
+      docs/fidelity-c-60s-controllers.json docs/fidelity-c-60s.json --out "$dest/fidelity_mjx.json" ;;
     padding) stage padding 400 python3 experiments/padding.py \
       --robots spider,gecko,snake,babya --out "$dest/padding.json" ;;
     evolve)

@@ -1,16 +1,17 @@
-"""Tests of experiments/fidelity.py's MuJoCo C phases on a tiny selection (no MJX compile)."""
+"""Tests of experiments/fidelity.py's phases on a tiny selection (MuJoCo C, and MJX once)."""
 
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
 from lsevo import robots
 from lsevo.model import SimConfig
-from lsevo.trial import speeds_c
+from lsevo.trial import make_trial, speeds_c
 
 SCRIPT = Path(__file__).parents[1] / "experiments" / "fidelity.py"
 
@@ -52,6 +53,19 @@ def test_settings_rerun_the_controllers_under_each_setting(measured, tmp_path):
     np.testing.assert_allclose(spider["speeds"], rk4_speeds, rtol=1e-12)
     assert spider["rel_diff"] == pytest.approx((rk4_speeds.mean() - ref.mean()) / ref.mean())
     assert "| integrator = RK4 | 800 |" in done.stdout
+
+
+def test_settings_on_mjx_run_the_controllers_in_mjx(measured, tmp_path):
+    selected, reference = measured
+    out = tmp_path / "mjx.json"
+    done = fidelity("settings", "--engine", "mjx", str(selected), str(reference), "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    assert result["engine"] == "mjx" and result["device"] == str(jax.devices()[0])
+    params = np.asarray(json.loads(selected.read_text())["robots"]["spider"]["params"])
+    mjx_speeds = make_trial(robots.load("spider"), SimConfig(), 0.5)(params)
+    spider = result["settings"][0]["robots"]["spider"]
+    np.testing.assert_allclose(spider["speeds"], mjx_speeds, rtol=1e-6)
 
 
 def test_settings_refuse_controllers_that_the_reference_did_not_measure(measured, tmp_path):
