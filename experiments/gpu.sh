@@ -49,8 +49,9 @@ for s in "${stages[@]}"; do
       --schedule experiments/paper-schedule.json --out "$dest/bench_paper.json" ;;
     latency)  # small batches are latency-bound (BO's tail): loop unrolling, XLA's CUDA graphs
       i=0
-      for flags in "" "--xla_gpu_enable_command_buffer=" \
-        "--xla_gpu_graph_min_graph_size=1 --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE"; do
+      for flags in "" \
+        "--xla_gpu_graph_min_graph_size=1 --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
+        "--xla_gpu_enable_command_buffer="; do
         i=$((i + 1))
         unroll=() && [ $i = 1 ] && unroll=(--setting "unroll = 5")
         XLA_FLAGS="--xla_gpu_triton_gemm_any=true $flags" stage latency 90 python3 \
