@@ -164,6 +164,12 @@ def run_settings(args: argparse.Namespace) -> None:
     selected controllers; MuJoCo C's default must reproduce the reference file's own
     fast-settings column."""
     selected, reference = _read(args.selected), _read(args.reference)
+    if args.robots:  # a subset of both files' robots
+        names = args.robots.split(",")
+        for data, path in ((selected, args.selected), (reference, args.reference)):
+            if missing := set(names) - set(data["robots"]):
+                raise SystemExit(f"{path} has no robot {sorted(missing)}")
+            data["robots"] = {name: data["robots"][name] for name in names}
     if set(selected["robots"]) != set(reference["robots"]) or (
         selected["seconds"] != reference["seconds"]
     ):
@@ -243,6 +249,7 @@ def main() -> None:
     p.set_defaults(func=run_reference)
     p = sub.add_parser("settings", help="other settings against the reference")
     p.add_argument("--engine", choices=("mjx", "c"), default="c")
+    p.add_argument("--robots", default="", help="comma list: only these robots of the files")
     p.add_argument("selected", help="output of the select phase")
     p.add_argument("reference", help="output of the reference phase on the same controllers")
     p.add_argument("--try", dest="settings", type=simulation_setting, action="append", default=[])

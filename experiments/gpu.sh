@@ -61,6 +61,7 @@ for s in "${stages[@]}"; do
     depth) stage depth 150 python3 experiments/bench_depth.py --robots snake,spider --chains 7 \
       --batch 1024 --seconds 0.125 --out "$dest/bench_depth.json" ;;
     fidelity) stage fidelity 280 python3 experiments/fidelity.py settings --engine mjx \
+      --robots "${FIDELITY_ROBOTS:-spider,gecko,snake,babya,insect,penguin}" \
       docs/fidelity-c-60s-controllers.json docs/fidelity-c-60s.json --out "$dest/fidelity_mjx.json" ;;
     padding) stage padding 400 python3 experiments/padding.py \
       --robots spider,gecko,snake,babya --out "$dest/padding.json" ;;

@@ -58,7 +58,8 @@ def test_settings_rerun_the_controllers_under_each_setting(measured, tmp_path):
 def test_settings_on_mjx_run_the_controllers_in_mjx(measured, tmp_path):
     selected, reference = measured
     out = tmp_path / "mjx.json"
-    done = fidelity("settings", "--engine", "mjx", str(selected), str(reference), "--out", str(out))
+    args = ("--engine", "mjx", "--robots", "spider", str(selected), str(reference))
+    done = fidelity("settings", *args, "--out", str(out))
     assert done.returncode == 0, done.stderr
     result = json.loads(out.read_text())
     assert result["engine"] == "mjx" and result["device"] == str(jax.devices()[0])
