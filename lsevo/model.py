@@ -7,7 +7,8 @@ with one hinge joint about its local y and one position servo. Numbers follow ro
 
 Contacts are a switchable setting (`SimConfig.collision`): "spheres" puts a small sphere at
 each corner of every part box (the lowest points of a box on a plane are its corners, so
-this matches box-floor contact while MJX handles spheres cheaply and robustly); "boxes" lets
+this matches box-floor contact while MJX handles spheres cheaply and robustly; `corners = 4`
+keeps the four lowest in the neutral pose); "boxes" lets
 the boxes themselves collide (the reference). `self_collision` lets parts of different bodies
 touch each other; off, only the floor touches the robot.
 """
@@ -57,6 +58,9 @@ class SimConfig:
     ls_iterations: int = 8
     collision: str = "spheres"  # "spheres" (corner proxies) | "boxes"
     corner_radius: float = 0.002  # sphere radius of the corner proxies (m)
+    # corner spheres per part box: 8, or 4 (those lowest in the neutral pose: half the floor
+    # contacts, if no part turns upside down; docs/fidelity.md measures it)
+    corners: int = 8
     self_collision: bool = False  # parts of different bodies may touch each other
     frames_collide: bool = False  # the small static hinge-frame boxes take part in contacts
     friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)  # MuJoCo's default
@@ -82,6 +86,8 @@ class SimConfig:
             )
         if self.integrator not in ("RK4", "Euler", "implicitfast"):
             raise ValueError(f"SimConfig: unknown integrator {self.integrator!r}")
+        if self.corners not in (4, 8):
+            raise ValueError(f"SimConfig: corners must be 4 or 8, not {self.corners!r}")
         if not 1 <= self.unroll <= self.substeps:
             raise ValueError(
                 f"SimConfig: unroll {self.unroll} must be between 1 and the {self.substeps} "
@@ -148,14 +154,16 @@ class _Builder:
 
     def part(
         self,
-        body: ET.Element,
+        body: tuple[ET.Element, np.ndarray],
         frame: np.ndarray,
         centre_x: float,
         size,
         mass: float,
         collides: bool,
     ) -> None:
-        """A box part centred `centre_x` along the frame's x; mass from the box, contact per cfg."""
+        """A box part centred `centre_x` along the frame's x in `body` (its element and world
+        pose in the neutral pose); mass from the box, contact per cfg."""
+        body, world = body
         pose = frame @ _pose((centre_x, 0.0, 0.0), np.eye(3))
         half = np.asarray(size) / 2
         boxes_touch = collides and self.cfg.collision == "boxes"
@@ -174,8 +182,11 @@ class _Builder:
         )
         if collides and self.cfg.collision == "spheres":
             r = min(self.cfg.corner_radius, *half)
-            for corner in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3):
-                centre = pose @ np.append(corner * (half - r), 1.0)
+            corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3)
+            centres = [pose @ np.append(corner * (half - r), 1.0) for corner in corners]
+            heights = [(world @ centre)[2] for centre in centres]
+            for k in sorted(np.argsort(heights, kind="stable")[: self.cfg.corners]):
+                centre = centres[k]
                 ET.SubElement(
                     body,
                     "geom",
@@ -226,17 +237,21 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
         "geom",
         {"name": "floor", "type": "plane", "size": "0 0 0.05", "contype": "1", "conaffinity": "1"},
     )
-    core = ET.SubElement(world, "body", {"name": "core", "pos": _fmt((0, 0, _start_height(cfg)))})
+    core_pose = _pose((0, 0, _start_height(cfg)), np.eye(3))
+    core = ET.SubElement(world, "body", {"name": "core", "pos": _fmt(core_pose[:3, 3])})
     ET.SubElement(core, "freejoint", {"name": "root"})
     actuators = ET.SubElement(root, "actuator")
     build = _Builder(cfg)
     joint_names = {path: f"hinge{i}" for i, path in enumerate(hinge_paths(body))}
-    # Each module's (MJCF body, pose of its child-slot frame for each face) by path.
-    slots: dict[tuple, tuple[ET.Element, dict[str, np.ndarray]]] = {}
+    # Each module's ((MJCF body, its world pose), pose of its child-slot frame for each face).
+    slots: dict[tuple, tuple[tuple[ET.Element, np.ndarray], dict[str, np.ndarray]]] = {}
     for path, module in walk(body):
         if not path:
-            build.part(core, np.eye(4), 0.0, CORE_SIZE, CORE_MASS, True)
-            slots[path] = (core, {f: _face(np.eye(4), CORE_SLOT, f) for f in FACE_ANGLE})
+            build.part((core, core_pose), np.eye(4), 0.0, CORE_SIZE, CORE_MASS, True)
+            slots[path] = (
+                (core, core_pose),
+                {f: _face(np.eye(4), CORE_SLOT, f) for f in FACE_ANGLE},
+            )
             continue
         parent_body, faces = slots[path[:-1]]
         frame = faces[path[-1]] @ _pose((0, 0, 0), _rot_x(module.rotation))
@@ -252,7 +267,7 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
             servo_pose = frame @ _pose((SERVO_X, 0, 0), np.eye(3))
             joint = joint_names[path]
             servo = ET.SubElement(
-                parent_body,
+                parent_body[0],
                 "body",
                 {
                     "name": joint,
@@ -272,8 +287,9 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
                     "armature": f"{cfg.armature:.9g}",
                 },
             )
-            build.part(servo, np.eye(4), 0.0, SERVO_SIZE, SERVO_MASS, True)
-            build.part(servo, np.eye(4), PLATE_X, PLATE_SIZE, PLATE_MASS, True)
+            servo_body = (servo, parent_body[1] @ servo_pose)
+            build.part(servo_body, np.eye(4), 0.0, SERVO_SIZE, SERVO_MASS, True)
+            build.part(servo_body, np.eye(4), PLATE_X, PLATE_SIZE, PLATE_MASS, True)
             ET.SubElement(
                 actuators,
                 "position",
@@ -286,7 +302,7 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
                     "forcerange": _fmt((-cfg.torque_limit, cfg.torque_limit)),
                 },
             )
-            slots[path] = (servo, {"front": _pose((HINGE_CHILD_X, 0, 0), np.eye(3))})
+            slots[path] = (servo_body, {"front": _pose((HINGE_CHILD_X, 0, 0), np.eye(3))})
         else:
             raise ValueError(f"mjcf: unexpected module kind {module.kind!r} at {path}")
     ET.indent(root)

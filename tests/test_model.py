@@ -76,8 +76,34 @@ def test_floor_only_contacts_by_default_and_self_contacts_in_the_reference():
     assert (ref.geom_contype[1:] & ref.geom_conaffinity[1:]).all()
 
 
+def test_four_corners_keep_each_box_s_lowest_corner_spheres():
+    """corners = 4 keeps, of each part box's 8 corner spheres, the 4 lowest in the neutral
+    pose: the same spheres at the same places, the upper ones gone."""
+    spider = robots.load("spider")
+    eight, four = mj_model(spider), mj_model(spider, SimConfig(corners=4))
+    placed = []
+    for m in (eight, four):
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        boxes = np.flatnonzero(m.geom_type == mujoco.mjtGeom.mjGEOM_BOX)
+        # a part box's corner spheres follow it, up to the next box
+        ends = [*boxes[1:], m.ngeom]
+        placed.append([d.geom_xpos[b + 1 : e] for b, e in zip(boxes, ends, strict=True)])
+    assert len(placed[0]) == len(placed[1])
+    for all8, kept in zip(*placed, strict=True):
+        if not len(all8):  # a hinge frame: no contact, no spheres
+            assert not len(kept)
+            continue
+        assert all8.shape == (8, 3) and kept.shape == (4, 3)
+        lowest = all8[np.argsort(all8[:, 2], kind="stable")[:4]]
+        np.testing.assert_allclose(np.sort(kept, axis=0), np.sort(lowest, axis=0), atol=1e-12)
+        assert kept[:, 2].max() < all8[:, 2].max()
+
+
 def test_bad_settings_are_refused():
     with pytest.raises(ValueError, match="whole number"):
         SimConfig(timestep=0.003)
     with pytest.raises(ValueError, match="collision"):
         SimConfig(collision="meshes")
+    with pytest.raises(ValueError, match="corners must be 4 or 8"):
+        SimConfig(corners=6)
