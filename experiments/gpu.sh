@@ -10,7 +10,7 @@
 # (fidelity.py settings --engine mjx: MJX 60 s trials of the 150 controllers of
 # docs/fidelity-c-60s.json, against its MuJoCo C reference),
 # padding (padding.py on 4 robots), depth (bench_depth: the tree barrier off and on, chains up
-# to the snake's depth), latency (small batches: loop unrolling, XLA's CUDA-graph flags), evolve
+# to the snake's depth), latency (small batches: unroll, line-search steps, corners, XLA's CUDA graphs), evolve
 # (experiments/evolve.toml for 8 minutes, resuming
 # results/evolve where a call carries it; the directory comes back as evolve.tgz: unpack it
 # into results/ and carry results/evolve in the next call).
@@ -47,16 +47,17 @@ for s in "${stages[@]}"; do
     paper) stage paper 560 python3 experiments/bench_paper.py --repetitions 1 --budget 55 \
       --trial-seconds 5 --max-waste inf --bound-lanes 1024,8192 --bound-seconds 1 \
       --schedule experiments/paper-schedule.json --out "$dest/bench_paper.json" ;;
-    latency)  # small batches are latency-bound (BO's tail): loop unrolling, XLA's CUDA graphs
+    latency)  # small batches are latency-bound (BO's tail): loop levers, XLA's CUDA graphs
       i=0
       for flags in "" \
         "--xla_gpu_graph_min_graph_size=1 --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
         "--xla_gpu_enable_command_buffer="; do
         i=$((i + 1))
-        unroll=() && [ $i = 1 ] && unroll=(--setting "unroll = 5")
-        XLA_FLAGS="--xla_gpu_triton_gemm_any=true $flags" stage latency 90 python3 \
-          experiments/bench_trial.py --batches 32,512 --seconds 5 --c-trials 0 "${unroll[@]}" \
-          --out "$dest/bench_latency_$i.json"
+        levers=() && [ $i = 1 ] && levers=(--setting "unroll = 5" --setting "ls_iterations = 2" \
+          --setting "corners = 4")
+        XLA_FLAGS="--xla_gpu_triton_gemm_any=true $flags" stage latency $((i == 1 ? 160 : 70)) \
+          python3 experiments/bench_trial.py --batches 32,512 --seconds 5 --c-trials 0 \
+          "${levers[@]}" --out "$dest/bench_latency_$i.json"
       done ;;
     depth) stage depth 150 python3 experiments/bench_depth.py --robots snake,spider --chains 7 \
       --batch 1024 --seconds 0.125 --out "$dest/bench_depth.json" ;;
