@@ -74,7 +74,7 @@ class SimConfig:
     control_period: float = 0.125  # s, the CPG / motor update (8 Hz)
     start_height: float = 0.001  # gap (m) between the lowest box and the floor at reset
     # physics steps per loop iteration within a control period (lax.scan's unroll): fewer loop
-    # round trips for a longer compile; the same physics (docs/performance.md, "Latency")
+    # round trips for a longer compile; the same physics (docs/performance.md, the levers)
     unroll: int = 1
 
     def __post_init__(self) -> None:
