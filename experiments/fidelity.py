@@ -58,10 +58,8 @@ def run_select(args: argparse.Namespace) -> None:
     for name in args.robots.split(","):
         t0 = time.time()
         body = robots.load(name)
-        trial, d = (
-            _trial(body, SimConfig(), args.seconds, args.engine),
-            cpg.network(body).num_params,
-        )
+        trial = _trial(body, SimConfig(), args.seconds, args.engine)
+        d = cpg.network(body).num_params
         key, k_cand, k_nudge, k_fill = jax.random.split(key, 4)
         cand = np.asarray(jax.random.uniform(k_cand, (args.candidates, d)))
         cand_speed = np.asarray(trial(cand))

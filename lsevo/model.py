@@ -154,16 +154,16 @@ class _Builder:
 
     def part(
         self,
-        body: tuple[ET.Element, np.ndarray],
+        body: ET.Element,
+        world: np.ndarray,
         frame: np.ndarray,
         centre_x: float,
         size,
         mass: float,
         collides: bool,
     ) -> None:
-        """A box part centred `centre_x` along the frame's x in `body` (its element and world
-        pose in the neutral pose); mass from the box, contact per cfg."""
-        body, world = body
+        """A box part centred `centre_x` along the frame's x in `body` (whose world pose in the
+        neutral pose is `world`); mass from the box, contact per cfg."""
         pose = frame @ _pose((centre_x, 0.0, 0.0), np.eye(3))
         half = np.asarray(size) / 2
         boxes_touch = collides and self.cfg.collision == "boxes"
@@ -247,7 +247,7 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
     slots: dict[tuple, tuple[tuple[ET.Element, np.ndarray], dict[str, np.ndarray]]] = {}
     for path, module in walk(body):
         if not path:
-            build.part((core, core_pose), np.eye(4), 0.0, CORE_SIZE, CORE_MASS, True)
+            build.part(core, core_pose, np.eye(4), 0.0, CORE_SIZE, CORE_MASS, True)
             slots[path] = (
                 (core, core_pose),
                 {f: _face(np.eye(4), CORE_SLOT, f) for f in FACE_ANGLE},
@@ -256,14 +256,14 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
         parent_body, faces = slots[path[:-1]]
         frame = faces[path[-1]] @ _pose((0, 0, 0), _rot_x(module.rotation))
         if module.kind == "brick":
-            build.part(parent_body, frame, BRICK_SLOT, BRICK_SIZE, BRICK_MASS, True)
+            build.part(*parent_body, frame, BRICK_SLOT, BRICK_SIZE, BRICK_MASS, True)
             centre = frame @ _pose((BRICK_SLOT, 0, 0), np.eye(3))
             slots[path] = (
                 parent_body,
                 {f: _face(centre, BRICK_SLOT, f) for f in ("front", "left", "right")},
             )
         elif module.kind == "hinge":
-            build.part(parent_body, frame, FRAME_X, FRAME_SIZE, FRAME_MASS, cfg.frames_collide)
+            build.part(*parent_body, frame, FRAME_X, FRAME_SIZE, FRAME_MASS, cfg.frames_collide)
             servo_pose = frame @ _pose((SERVO_X, 0, 0), np.eye(3))
             joint = joint_names[path]
             servo = ET.SubElement(
@@ -288,8 +288,8 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
                 },
             )
             servo_body = (servo, parent_body[1] @ servo_pose)
-            build.part(servo_body, np.eye(4), 0.0, SERVO_SIZE, SERVO_MASS, True)
-            build.part(servo_body, np.eye(4), PLATE_X, PLATE_SIZE, PLATE_MASS, True)
+            build.part(*servo_body, np.eye(4), 0.0, SERVO_SIZE, SERVO_MASS, True)
+            build.part(*servo_body, np.eye(4), PLATE_X, PLATE_SIZE, PLATE_MASS, True)
             ET.SubElement(
                 actuators,
                 "position",

@@ -81,6 +81,16 @@ def test_settings_refuse_controllers_that_the_reference_did_not_measure(measured
     assert "not the ones it measured" in done.stderr
 
 
+def test_settings_name_a_robot_the_files_lack(measured, tmp_path):
+    selected, reference = measured
+    out = str(tmp_path / "s.json")
+    done = fidelity(
+        "settings", "--robots", "spider,gecko", str(selected), str(reference), "--out", out
+    )
+    assert done.returncode != 0
+    assert f"{selected} has no robot ['gecko']" in done.stderr
+
+
 def test_a_malformed_setting_is_named(measured, tmp_path):
     selected, reference = measured
     for bad in ("integrator = ", 'integrator = "Verlet"', "colour = 3"):
