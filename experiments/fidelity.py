@@ -178,6 +178,8 @@ def run_settings(args: argparse.Namespace) -> None:
     for changes in settings:
         cfg = sim_config(changes)
         rows, wall, simulated = {}, 0.0, 0.0
+        row = {"changes": changes, "forwards_per_s": forwards_per_second(cfg), "robots": rows}
+        out["settings"].append(row)
         for name, chosen in selected["robots"].items():
             params = np.asarray(chosen["params"])
             ref = np.asarray(reference["robots"][name]["reference"])
@@ -196,21 +198,19 @@ def run_settings(args: argparse.Namespace) -> None:
                     f"{name}: the default settings do not reproduce {args.reference}'s fast "
                     f"column; the controllers of {args.selected} are not the ones it measured"
                 )
-        med = float(np.median([abs(r["rel_diff"]) for r in rows.values()]))
-        out["settings"].append(
-            {
-                "changes": changes,
-                "forwards_per_s": forwards_per_second(cfg),
-                "sim_s_per_s": simulated / wall,  # MJX: compilation included
-                "median_abs_rel_diff": med,
-                "min_spearman": min(r["spearman"] for r in rows.values()),
-                "unstable": sum(r["unstable"] for r in rows.values()),
-                "robots": rows,
-            }
+            row.update(
+                sim_s_per_s=simulated / wall,  # MJX: compilation included
+                median_abs_rel_diff=float(np.median([abs(r["rel_diff"]) for r in rows.values()])),
+                min_spearman=min(r["spearman"] for r in rows.values()),
+                unstable=sum(r["unstable"] for r in rows.values()),
+            )
+            with open(args.out, "w") as f:  # after every robot: a killed run keeps what it did
+                json.dump(out, f, indent=1)
+        print(
+            f"{setting_label(changes)}: median |diff| {row['median_abs_rel_diff']:.1%} "
+            f"({wall:.0f} s)",
+            flush=True,
         )
-        print(f"{setting_label(changes)}: median |diff| {med:.1%} ({wall:.0f} s)", flush=True)
-        with open(args.out, "w") as f:  # after every setting
-            json.dump(out, f, indent=1)
     names = list(selected["robots"])
     print(
         f"\n{device}\n| setting | forward passes / sim s | sim s / s | "
