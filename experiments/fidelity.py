@@ -27,12 +27,13 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
 from scipy import stats
 
-from lsevo import cpg, robots
+from lsevo import cpg, results, robots
 from lsevo.cli import setting_label, simulation_setting
 from lsevo.config import sim_config
 from lsevo.model import REFERENCE, SimConfig
@@ -48,6 +49,12 @@ def _trial(body, cfg: SimConfig, seconds: float, engine: str):
         trial = make_trial(body, cfg, seconds)
         return lambda p: np.asarray(trial(p), dtype=float)
     return lambda p: speeds_c(body, p, cfg, seconds)
+
+
+def _save(path: str, data: dict) -> None:
+    """Write `data` as JSON atomically: a run killed mid-write leaves the previous file whole."""
+    text = json.dumps(data, indent=1) + "\n"
+    results.atomic_write(Path(path), lambda file: file.write(text.encode()))
 
 
 def run_select(args: argparse.Namespace) -> None:
@@ -81,8 +88,7 @@ def run_select(args: argparse.Namespace) -> None:
             f"search best {np.nanmax(cand_speed):.2f} ({time.time() - t0:.0f} s)",
             flush=True,
         )
-        with open(args.out, "w") as f:  # after every robot: a long run keeps what it has done
-            json.dump(out, f)
+        _save(args.out, out)  # after every robot: a long run keeps what it has done
 
 
 def _summary(ref: np.ndarray, other: np.ndarray) -> dict[str, float]:
@@ -135,8 +141,7 @@ def run_reference(args: argparse.Namespace) -> None:
         "robots": rows,
         "median_abs_rel_diff": med,
     }
-    with open(args.out, "w") as f:
-        json.dump(result, f, indent=1)
+    _save(args.out, result)
     engine = data["engine"]
     print(
         f"\n| robot | reference C (cm/s) | fast, {engine} (cm/s) | diff | Spearman | C fast (cm/s) "
@@ -204,8 +209,7 @@ def run_settings(args: argparse.Namespace) -> None:
                 min_spearman=min(r["spearman"] for r in rows.values()),
                 unstable=sum(r["unstable"] for r in rows.values()),
             )
-            with open(args.out, "w") as f:  # after every robot: a killed run keeps what it did
-                json.dump(out, f, indent=1)
+            _save(args.out, out)  # after every robot: a killed run keeps what it did
         print(
             f"{setting_label(changes)}: median |diff| {row['median_abs_rel_diff']:.1%} "
             f"({wall:.0f} s)",
