@@ -51,12 +51,6 @@ def _trial(body, cfg: SimConfig, seconds: float, engine: str):
     return lambda p: speeds_c(body, p, cfg, seconds)
 
 
-def _save(path: str, data: dict) -> None:
-    """Write `data` as JSON atomically: a run killed mid-write leaves the previous file whole."""
-    text = json.dumps(data, indent=1) + "\n"
-    results.atomic_write(Path(path), lambda file: file.write(text.encode()))
-
-
 def run_select(args: argparse.Namespace) -> None:
     """Choose controllers and evaluate them with the default (fast) settings."""
     device = str(jax.devices()[0]) if args.engine == "mjx" else "MuJoCo C (CPU)"
@@ -88,7 +82,8 @@ def run_select(args: argparse.Namespace) -> None:
             f"search best {np.nanmax(cand_speed):.2f} ({time.time() - t0:.0f} s)",
             flush=True,
         )
-        _save(args.out, out)  # after every robot: a long run keeps what it has done
+        # after every robot: a long run keeps what it has done
+        results.write_json(Path(args.out), out)
 
 
 def _summary(ref: np.ndarray, other: np.ndarray) -> dict[str, float]:
@@ -141,7 +136,7 @@ def run_reference(args: argparse.Namespace) -> None:
         "robots": rows,
         "median_abs_rel_diff": med,
     }
-    _save(args.out, result)
+    results.write_json(Path(args.out), result)
     engine = data["engine"]
     print(
         f"\n| robot | reference C (cm/s) | fast, {engine} (cm/s) | diff | Spearman | C fast (cm/s) "
@@ -209,7 +204,8 @@ def run_settings(args: argparse.Namespace) -> None:
                 min_spearman=min(r["spearman"] for r in rows.values()),
                 unstable=sum(r["unstable"] for r in rows.values()),
             )
-            _save(args.out, out)  # after every robot: a killed run keeps what it did
+            # after every robot: a killed run keeps what it did
+            results.write_json(Path(args.out), out)
         print(
             f"{setting_label(changes)}: median |diff| {row['median_abs_rel_diff']:.1%} "
             f"({wall:.0f} s)",

@@ -150,8 +150,8 @@ def run_one(cfg: Config, env: RobotEnv, robot: str, repetition: int, out: Path) 
         "wall_s": wall,
         "device": str(jax.devices()[0]),
     }
-    name, text = part(robot, repetition), json.dumps(summary, indent=1) + "\n"
-    results.atomic_write(out / RUNS / f"{name}.json", lambda f: f.write(text.encode()))
+    name = part(robot, repetition)
+    results.write_json(out / RUNS / f"{name}.json", summary)
     results.write_evaluations(out, ppo.evaluations(run, robot, repetition), name)
     return wall
 

@@ -253,11 +253,6 @@ def load(path: str | Path) -> EvolveConfig:
 # --- the results directory ----------------------------------------------------------------
 
 
-def _write_json(path: Path, data: Any) -> Path:
-    text = json.dumps(data, indent=1, allow_nan=False) + "\n"
-    return results.atomic_write(path, lambda file: file.write(text.encode()))
-
-
 def _generation_path(out: Path, generation: int) -> Path:
     return out / GENERATIONS / f"gen-{generation:04d}.json"
 
@@ -458,7 +453,9 @@ def run(
     `learn_fn` stands in for lsevo.lifetime.learn (tests give a cheap one).
     """
     out = Path(out)
-    open_directory(cfg, out, lambda d, m: _write_json(d / results.MANIFEST, m))
+    open_directory(
+        cfg, out, lambda d, m: results.write_json(d / results.MANIFEST, m, allow_nan=False)
+    )
     records = read_generations(out)
     born, alive = history(records)
     started = time.perf_counter()
@@ -469,7 +466,7 @@ def run(
         if max_minutes is not None and ran and elapsed + expected > 60 * max_minutes:
             break
         record = _generation(cfg, records, born, alive, learn_fn)
-        _write_json(_generation_path(out, generation), record)
+        results.write_json(_generation_path(out, generation), record, allow_nan=False)
         records.append(record)
         born.update((b["id"], _individual(b, generation)) for b in record["born"])
         alive, expected = record["population"], record["seconds"]

@@ -171,8 +171,7 @@ def _save_state(out: Path, tick: int, states: list[Any], parts: list[str]) -> No
     np.savez(buffer, **arrays)
     name = f"state-{tick:06d}.npz"
     results.atomic_write(out / name, lambda f: f.write(buffer.getvalue()))
-    text = json.dumps({"tick": tick, "state": name, "parts": parts}, indent=1)
-    results.atomic_write(out / CHECKPOINT, lambda f: f.write(text.encode()))
+    results.write_json(out / CHECKPOINT, {"tick": tick, "state": name, "parts": parts})
     for old in out.glob("state-*.npz"):
         if old.name != name:
             old.unlink()

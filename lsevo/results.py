@@ -134,11 +134,16 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
     return path
 
 
+def write_json(path: Path, data: Any, allow_nan: bool = True) -> Path:
+    """Write `data` to `path` as indented JSON, atomically (`atomic_write`)."""
+    text = json.dumps(data, indent=1, allow_nan=allow_nan) + "\n"
+    return atomic_write(path, lambda file: file.write(text.encode()))
+
+
 def write_manifest(directory: str | Path, manifest: dict) -> Path:
     """Write ``DIR/manifest.json`` atomically, after checking its config.experiment."""
     experiment(manifest)
-    text = json.dumps(manifest, indent=1, allow_nan=False) + "\n"
-    return atomic_write(Path(directory) / MANIFEST, lambda file: file.write(text.encode()))
+    return write_json(Path(directory) / MANIFEST, manifest, allow_nan=False)
 
 
 def write_evaluations(directory: str | Path, frame: pd.DataFrame, name: str) -> Path:
