@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lsevo import batch, config, cpg, experiment
+from lsevo import batch, config, cpg, experiment, results
 from lsevo.cli import enable_compilation_cache
 from lsevo.engine import Engine, lane_count
 from lsevo.model import mj_model
@@ -280,7 +280,7 @@ def main() -> None:
         "slice": {"repetitions": part.repetitions, "budget": part.budget},
         "batches": [list(sim.robots) for sim in engine.sims],
     }
-    save = lambda: args.out.write_text(json.dumps(result, indent=1))  # noqa: E731
+    save = lambda: results.write_json(args.out, result)  # noqa: E731
     if "bound" not in skip:  # each phase saved as it ends: a killed run keeps the others
         result["schedule"] = cached_schedule(full, args.schedule)
         save()

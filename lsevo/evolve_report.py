@@ -200,5 +200,5 @@ def write(directories: list[str | Path], out: str | Path, best: int = 10) -> lis
         "runs": [{k: v for k, v in run.items() if k != "table"} for run in runs],
         "figures": figures,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
+    results.write_json(out / "summary.json", summary, allow_nan=False)
     return [out / "report.md", out / "summary.json", *(out / path for path in figures.values())]
