@@ -84,7 +84,7 @@ def cached_schedule(cfg: config.ExperimentConfig, path: Path | None) -> list[tup
     print(f"schedule: {len(ticks)} ticks ({seconds:.0f} s on {jax.devices()[0]})", flush=True)
     if path is not None:
         data = {"config": cfg.to_dict(), "seconds": seconds, "device": str(jax.devices()[0])}
-        path.write_text(json.dumps(data | {"schedule": ticks}) + "\n")
+        results.write_json(path, data | {"schedule": ticks})
     return ticks
 
 
