@@ -10,8 +10,10 @@ Measures in one run, on the default JAX device and on every CPU core of the same
    compiled code (steady); the others also trace and compile. `--trial-seconds` may shorten
    the slice's trials: a physics step costs the same at any point of a trial, and the ticks'
    structure does not depend on it.
-2. The physics bound: bare `mjx.step` with precomputed servo set-points on the same padded
-   batches, `--bound-lanes` lanes each, `--bound-seconds` of simulated time.
+2. The physics bound: the engine's simulation alone (`lsevo.engine.batch_trial`, on the slice's
+   `--impl`) of random CPGs on the same batches, `--bound-lanes` lanes each, `--bound-seconds`
+   of simulated time. (Before 2026-12-18 it stepped bare `mjx.step` from precomputed
+   set-points; the CPG's share of a step is small beside the physics.)
 3. The CPU baseline: MuJoCo C (`mujoco.rollout`, one thread per core) stepping every robot's
    own model with the same settings and precomputed set-points.
 
@@ -37,9 +39,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lsevo import batch, config, cpg, experiment, results
+from lsevo import config, cpg, experiment, results, robots
 from lsevo.cli import enable_compilation_cache
-from lsevo.engine import Engine, lane_count
+from lsevo.engine import Engine, batch_trial, lane_count
 from lsevo.model import mj_model
 from lsevo.trial import batch_setpoints, num_periods, step_c
 
@@ -122,65 +124,36 @@ def steady(ticks: list[dict]) -> tuple[list[dict], list[dict]]:
     return warm, cold
 
 
-def _lane_controls(
-    padded: batch.PaddedBatch, nets: list[cpg.Network], lanes: int, steps: int, periods: int
-):
-    """Set-points (lanes, steps, max hinges) of random CPGs, lanes dealt round-robin over the
-    batch's robots, and each lane's robot slot."""
-    per_robot = -(-lanes // len(nets))
-    sets = []
-    for r, net in enumerate(nets):
-        params = jax.random.uniform(jax.random.key(r), (per_robot, net.num_params))
-        sets.append(batch_setpoints(net, padded.cfg, periods, params)[:, :steps])
-    controls = batch.pad_hinges(sets, padded.max_hinges)  # (robots, per_robot, steps, width)
-    lane = np.arange(lanes)
-    return controls[lane % len(nets), lane // len(nets)], (lane % len(nets)).astype(np.int32)
-
-
-def _bound_step(mx, data0, hinge_index, slots, controls):
-    """Final qpos of every lane stepped through its controls: bare mjx.step in a scan."""
-
-    def one(slot, u):
-        pick = lambda tree: jax.tree.map(lambda a: a[slot], tree)  # noqa: E731
-        return batch.simulate(pick(mx), pick(data0), hinge_index[slot], u, every=u.shape[0])[-1]
-
-    return jax.vmap(one)(slots, controls)
-
-
 def physics_bound(engine: Engine, lanes: list[int], seconds: float) -> list[dict]:
-    """Seconds per physics step of `lanes` lanes of each padded batch (compile timed apart)."""
-    cfg = engine.cfg.sim
+    """Seconds per physics step of `lanes` lanes of each batch on the slice's simulator: the
+    engine's simulation of random CPGs, lanes dealt round-robin over the batch's robots
+    (`lsevo.engine.batch_trial`; compile timed apart)."""
+    cfg = engine.sim
     periods = num_periods(seconds, cfg)
     steps = periods * cfg.substeps
     rows = []
     for s, sim in enumerate(engine.sims):
-        nets = [cpg.network(body, engine.cfg.neighbours) for body in sim.batch.bodies]
+        trial = batch_trial(sim, cfg, periods)
         for count in lanes:
-            controls, slots = _lane_controls(sim.batch, nets, count, steps, periods)
-            args = (
-                sim.batch.mjx_model,
-                sim.batch.data0,
-                jnp.asarray(sim.batch.hinge_index),
-                jnp.asarray(slots),
-                jnp.asarray(controls),
-            )
+            slots = np.arange(count) % len(sim.robots)
+            params = jax.random.uniform(jax.random.key(count), (count, sim.max_params))
             t0 = time.perf_counter()
-            compiled = jax.jit(_bound_step).lower(*args).compile()
-            compile_s = time.perf_counter() - t0
+            jax.block_until_ready(trial(slots, params))
+            first = time.perf_counter() - t0
             t0 = time.perf_counter()
-            qpos = np.asarray(jax.block_until_ready(compiled(*args)))
+            speeds = np.asarray(jax.block_until_ready(trial(slots, params)))
             wall = time.perf_counter() - t0
             rows.append(
                 {
                     "batch": s,
-                    "robots": len(nets),
+                    "robots": len(sim.robots),
                     "lanes": count,
-                    "compile_s": compile_s,
+                    "compile_s": max(first - wall, 0.0),
                     "wall_s": wall,
                     "step_s": wall / steps,
                     "steps_per_s": count * steps / wall,
                     "sim_s_per_s": count * seconds / wall,
-                    "unstable": int((~np.isfinite(qpos).all(axis=1)).sum()),
+                    "unstable": int(np.isnan(speeds).sum()),
                 }
             )
             print(f"bound {rows[-1]}", flush=True)
@@ -189,11 +162,12 @@ def physics_bound(engine: Engine, lanes: list[int], seconds: float) -> list[dict
 
 def cpu_baseline(engine: Engine, trials: int, seconds: float) -> dict:
     """MuJoCo C on every core: each robot's own model, `trials` precomputed controllers."""
-    cfg, threads = engine.cfg.sim, os.cpu_count() or 1
+    cfg, threads = engine.sim.replace(impl="c"), os.cpu_count() or 1
     periods = num_periods(seconds, cfg)
     wall, total = 0.0, 0
     for sim in engine.sims:
-        for body in sim.batch.bodies:
+        for name in sim.robots:
+            body = robots.resolve(name)[1]
             net = cpg.network(body, engine.cfg.neighbours)
             params = jax.random.uniform(jax.random.key(0), (trials, net.num_params))
             controls = batch_setpoints(net, cfg, periods, params).astype(np.float64)
@@ -234,6 +208,7 @@ def predict(ticks: list[tuple[int, ...]], bound: list[dict], steps: int) -> floa
 def _configs(args: argparse.Namespace) -> tuple[config.ExperimentConfig, ...]:
     """The full protocol and the slice, both checked like any experiment config."""
     data = config.load(args.config).to_dict()
+    data["simulation"]["impl"] = args.impl
     if args.max_waste is not None:
         data["engine"]["max_waste"] = args.max_waste
     full = config.from_dict(data, str(args.config))
@@ -249,6 +224,7 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=60, help="trials per run in the slice")
     parser.add_argument("--trial-seconds", type=float, default=None, help="slice; default: config")
     parser.add_argument("--max-waste", type=float, default=None, help="override [engine]")
+    parser.add_argument("--impl", default="jax", help="the slice's simulator: jax, warp or c")
     parser.add_argument("--bound-lanes", default="256,1024,4096,16384")
     parser.add_argument("--bound-seconds", type=float, default=10.0)
     parser.add_argument("--cpu-trials", type=int, default=32, help="per robot")

@@ -1,10 +1,13 @@
-"""Trial throughput: simulated seconds per wall second against batch size, MJX beside MuJoCo C.
+"""Trial throughput: simulated seconds per wall second against batch size, per simulator.
 
-    python experiments/bench_trial.py --robot spider --batches 1,64,512,4096 --out bench.json \
-        [--setting 'integrator = "implicitfast"' ...]
+    python experiments/bench_trial.py --robot spider --impl jax,warp,c --batches 32,600,4096 \
+        --out bench.json [--setting 'integrator = "implicitfast"' ...]
 
-MJX runs the jitted, vmapped trial (compile time reported apart); MuJoCo C steps the same model
-with the same controls (`mujoco.rollout`) on one core and on every core of this machine. Each
+`--robot` names a robot, robots (comma-separated) or `suite` for the 20 suite robots, padded
+into one batch (lanes cycle over them, as the engine runs BO's tail). Each `--impl` runs the
+engine's simulation of that batch (`lsevo.engine.batch_trial`: MJX-JAX or MJX-Warp jitted and
+vmapped, compile time reported apart; MuJoCo C on every core of this machine, and on one core
+for a single robot). Each
 `--setting` (SimConfig overrides) is measured the same way after lsevo's default settings;
 `--cpu-lapack` measures the default settings once more with JAX's LAPACK lowerings of Cholesky
 and triangular solves on the CPU (lsevo.cpu_linalg replaces them against a jaxlib hang).
@@ -21,11 +24,12 @@ import time
 import jax
 import numpy as np
 
-from lsevo import cpu_linalg, robots
+from lsevo import backend, cpu_linalg, robots
 from lsevo.cli import setting_label, simulation_setting
 from lsevo.config import sim_config
+from lsevo.engine import batch_trial, sim_batch
 from lsevo.model import SimConfig
-from lsevo.trial import make_trial, speeds_c
+from lsevo.trial import num_periods
 
 
 def timed(fn, *args) -> tuple[float, object]:
@@ -35,48 +39,48 @@ def timed(fn, *args) -> tuple[float, object]:
     return time.perf_counter() - t0, out
 
 
-def measure(body, cfg: SimConfig, args: argparse.Namespace) -> list[dict]:
-    """MJX at every batch size, then MuJoCo C on one and on every core, under `cfg`."""
-    trial = make_trial(body, cfg, args.seconds)
-    d = trial.network.num_params
+def measure(names: list[str], cfg: SimConfig, impl: str, args: argparse.Namespace) -> list[dict]:
+    """One simulator at every batch size (MuJoCo C: `--c-trials` trials on 1 and all cores)."""
+    cfg = backend.resolved(cfg.replace(impl=impl))
+    sim = sim_batch(names, [robots.resolve(n)[1] for n in names], cfg)
+    periods = num_periods(args.seconds, cfg)
+    steps = periods * cfg.substeps
+    if impl == "c":
+        threads = sorted({1, os.cpu_count() or 1}) if len(names) == 1 else [os.cpu_count() or 1]
+        plan = [(args.c_trials, t) for t in threads] if args.c_trials else []
+    else:
+        plan = [(int(b), None) for b in args.batches.split(",")]
     rows = []
-    for batch in (int(b) for b in args.batches.split(",")):
-        params = jax.random.uniform(jax.random.key(batch), (batch, d))
-        first, _ = timed(trial, params)
-        wall, speeds = timed(trial, params)
+    for batch, threads in plan:
+        trial = batch_trial(sim, cfg, periods, threads)
+        slots = np.arange(batch) % len(names)
+        params = jax.random.uniform(jax.random.key(batch), (batch, sim.max_params))
+        first, _ = timed(trial, slots, params)
+        wall, speeds = timed(trial, slots, params)
         rows.append(
             {
-                "engine": "mjx",
-                "device": str(jax.devices()[0]),
+                "impl": impl,
+                "device": f"{threads} CPU thread(s)" if impl == "c" else str(jax.devices()[0]),
                 "batch": batch,
-                "compile_s": first - wall,
+                "compile_s": max(first - wall, 0.0),
                 "wall_s": wall,
+                "ms_per_step": 1e3 * wall / steps,
                 "sim_s_per_s": batch * args.seconds / wall,
                 "unstable": int(np.isnan(np.asarray(speeds)).sum()),
             }
         )
-    params = np.asarray(jax.random.uniform(jax.random.key(0), (args.c_trials, d)))
-    for threads in sorted({1, os.cpu_count() or 1}) if args.c_trials else ():
-        wall, _ = timed(
-            lambda p, t=threads: speeds_c(body, p, cfg, args.seconds, threads=t), params
-        )
-        rows.append(
-            {
-                "engine": "mujoco-c",
-                "device": f"{threads} CPU thread(s)",
-                "batch": args.c_trials,
-                "compile_s": 0.0,
-                "wall_s": wall,
-                "sim_s_per_s": args.c_trials * args.seconds / wall,
-                "unstable": 0,
-            }
-        )
+        print(rows[-1], flush=True)
     return rows
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--robot", default="spider")
+    parser.add_argument(
+        "--robot",
+        default="spider",
+        help="robots (comma-separated, padded into one batch), or suite (the 20)",
+    )
+    parser.add_argument("--impl", default="jax,c", help="simulators, comma-separated")
     parser.add_argument("--batches", default="1,64,512,4096")
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument(
@@ -98,16 +102,17 @@ def main() -> None:
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
 
-    body = robots.load(args.robot)
+    names = robots.names() if args.robot == "suite" else args.robot.split(",")
     runs = [(setting_label(changes), changes, False) for changes in [{}, *args.settings]]
     if args.cpu_lapack:
         runs.append(("default, CPU linear algebra by LAPACK", {}, True))
     rows = []
     for label, changes, lapack in runs:
         cpu_linalg.install(lapack=lapack)
-        for row in measure(body, sim_config(changes), args):
-            rows.append({"setting": label, **row})
-            print(rows[-1], flush=True)
+        for impl in args.impl.split(","):
+            rows += [
+                {"setting": label, **r} for r in measure(names, sim_config(changes), impl, args)
+            ]
     cpu_linalg.install()
     meta = {
         "robot": args.robot,
@@ -121,13 +126,15 @@ def main() -> None:
         f"\n{args.robot}, {args.seconds:g} s trials, JAX {meta['jax']}, "
         f"XLA_FLAGS {meta['xla_flags']!r}"
     )
-    print("| setting | engine | device | batch | compile (s) | wall (s) | sim s / wall s |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| setting | impl | device | batch | compile (s) | wall (s) | ms / step | sim s / wall s |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['setting']} | {r['engine']} | {r['device']} | {r['batch']} "
-            f"| {r['compile_s']:.1f} "
-            f"| {r['wall_s']:.2f} | {r['sim_s_per_s']:,.0f} |"
+            f"| {r['setting']} | {r['impl']} | {r['device']} | {r['batch']} "
+            f"| {r['compile_s']:.1f} | {r['wall_s']:.2f} | {r['ms_per_step']:.3f} "
+            f"| {r['sim_s_per_s']:,.0f} |"
         )
     if args.out:
         with open(args.out, "w") as f:

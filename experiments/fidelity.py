@@ -43,10 +43,10 @@ ROBOTS = "spider,gecko,snake,babya,insect,penguin"
 
 
 def _trial(body, cfg: SimConfig, seconds: float, engine: str):
-    """params -> speeds (cm/s, numpy) under `cfg`, on MJX (the default JAX device) or in
-    MuJoCo C."""
+    """params -> speeds (cm/s, numpy) under `cfg`, on MJX (the default JAX device; MJX-JAX
+    unless cfg names "warp") or in MuJoCo C."""
     if engine == "mjx":
-        trial = make_trial(body, cfg, seconds)
+        trial = make_trial(body, cfg if cfg.impl == "warp" else cfg.replace(impl="jax"), seconds)
         return lambda p: np.asarray(trial(p), dtype=float)
     return lambda p: speeds_c(body, p, cfg, seconds)
 

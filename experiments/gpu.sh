@@ -2,6 +2,16 @@
 # Every GPU measurement that docs/ waits for, the most wanted first, each under its own time
 # limit, results (JSON and a log) in DEST. For the device tool, carrying .wheels:
 #     bash experiments/gpu.sh "$OUT" [STAGE ...]
+# MuJoCo Warp comes in two back-to-back calls to one warm machine (../shared/gpu/README.md;
+# warp.sh is copied into .gpu/, ignored by git, since ../shared does not travel):
+#   call 1, carry [".wheels", ".warpA", ".gpu"] (.wheels: mujoco, mujoco-core, mujoco-mjx and
+#     trimesh only):  bash .gpu/warp.sh stash && bash experiments/gpu.sh "$OUT" engines
+#   call 2 at once, carry [".warpB", ".gpu"]:
+#     bash .gpu/warp.sh install && export PYTHONPATH=/tmp/site:$PWD &&
+#     bash experiments/gpu.sh "$OUT" warp
+# engines: MuJoCo C on every core of the host beside MJX-JAX (spider, and the padded suite);
+# warp: MJX-Warp beside MJX-JAX, the spider and the padded suite at BO's to saturated lane
+# counts (bench_trial --impl), then Warp's fidelity row (LIMIT_warp_fidelity, default 0: off).
 # Stages (default: paper, 560 s of a device call's 600; measured on an H200 2026-12-15:
 # learners and the default trial rows, docs/performance.md): paper (bench_paper: the
 # protocol's slice, the physics bound, the CPU baseline; the tick schedule is read from
@@ -40,6 +50,21 @@ stage() {  # stage NAME DEFAULT_LIMIT COMMAND ...
 
 for s in "${stages[@]}"; do
   case $s in
+    engines)
+      stage engines 200 python3 experiments/bench_trial.py --robot spider --impl c,jax \
+        --batches 32,600,4096 --seconds 2 --c-trials 256 --out "$dest/bench_engines_spider.json"
+      stage engines_suite 300 python3 experiments/bench_trial.py --robot suite --impl c,jax \
+        --batches 600,4096 --seconds 2 --c-trials 320 --out "$dest/bench_engines_suite.json" ;;
+    warp)
+      stage warp 270 python3 experiments/bench_trial.py --robot spider --impl warp,jax \
+        --batches 32,600,1024,4096,16384,32768 --seconds 2 --c-trials 0 \
+        --out "$dest/bench_warp_spider.json"
+      stage warp_suite 230 python3 experiments/bench_trial.py --robot suite --impl warp \
+        --batches 600,1024,4096,16384,32768 --seconds 2 --c-trials 0 \
+        --out "$dest/bench_warp_suite.json"
+      [ "${LIMIT_warp_fidelity:-0}" -gt 0 ] && stage warp_fidelity 0 python3 experiments/fidelity.py \
+        settings --engine mjx --try 'impl = "warp"' --robots "${FIDELITY_ROBOTS:-spider,gecko,snake}" \
+        docs/fidelity-c-60s-controllers.json docs/fidelity-c-60s.json --out "$dest/fidelity_warp.json" ;;
     trial) stage trial 200 python3 experiments/bench_trial.py --batches 256,4096 --seconds 10 \
       --c-trials 64 --setting 'integrator = "RK4"' --out "$dest/bench_trial.json" ;;
     learners) stage learners 120 python3 experiments/bench_learners.py --repeats 3 \

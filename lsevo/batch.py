@@ -73,6 +73,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from lsevo import backend
 from lsevo.body import Module, validate
 from lsevo.model import SimConfig, mj_model, mjcf, mjx
 from lsevo.trial import scatter
@@ -492,8 +493,12 @@ class PaddedBatch:
     bodies: tuple[Module, ...]
     cfg: SimConfig
     mj_models: tuple[mujoco.MjModel, ...]  # padded, one per robot, for MuJoCo C
-    mjx_model: mjx.Model  # the padded models stacked, leading axis = robot
-    data0: mjx.Data  # each robot's reset state, stacked
+    # the padded models stacked, leading axis = robot; on Warp (cfg.impl) one model whose
+    # per-robot fields have that axis (lsevo.backend.stack_warp)
+    mjx_model: mjx.Model
+    # each robot's reset state, stacked; None on Warp, whose reset data is sized for a lane count
+    # (lsevo.backend.reset_data)
+    data0: mjx.Data | None
     hinge_index: np.ndarray  # (robots, max hinges) int32 union actuators, padded num_actuators
     num_hinges: np.ndarray  # (robots,) int32
     layout: Layout  # the union's structure
@@ -541,8 +546,11 @@ def _batch(
     costs: Sequence[Cost],
 ) -> PaddedBatch:
     """A PaddedBatch of these models, with the stacked mjx.Model and reset states."""
-    first, mjx_model = _stack_models(models)
-    data0 = _reset_data(first, np.stack([model.qpos0 for model in models]))
+    if cfg.impl == "warp":
+        mjx_model, data0 = backend.stack_warp(models), None
+    else:
+        first, mjx_model = _stack_models(models)
+        data0 = _reset_data(first, np.stack([model.qpos0 for model in models]))
     return PaddedBatch(
         tuple(bodies),
         cfg,

@@ -13,6 +13,8 @@
 
     [simulation]                      # optional: overrides of lsevo.model.SimConfig
     timestep = 0.005
+    impl = "auto"                     # simulator: "c" (MuJoCo C), "jax" (MJX), "warp" (MJX on
+                                      # MuJoCo Warp); "auto": C on a CPU, MJX-JAX on a GPU
 
     [controller]                      # optional
     neighbours = "within2"            # or "exactly2" (the authors' code)
@@ -22,6 +24,9 @@
     lane_growth = 2                   # lane counts are 8 * lane_growth^k: larger, fewer compiles
     max_waste = 2.0                   # padding a batch may waste (lsevo.batch.group); inf or
                                       # "inf": every robot in one padded batch
+    threads = 8                       # MuJoCo C (impl "c"): threads stepping trials; default
+                                      # one per core. Not part of the experiment: a resumed
+                                      # run may use another count, the results are the same
 
 Every mistake is a ConfigError that names the file and the key.
 """
@@ -59,6 +64,7 @@ class ExperimentConfig:
     checkpoint_every: int = 1
     lane_growth: int = 2
     max_waste: float = 2.0
+    threads: int | None = None  # MuJoCo C's thread count (None: one per core); not in to_dict
 
     @property
     def sim(self) -> SimConfig:
@@ -182,10 +188,13 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     if set(controller) - {"neighbours"} or controller.get("neighbours", "within2") not in cpg.RULES:
         raise ConfigError(f"{where}: [controller] takes only neighbours = one of {cpg.RULES}")
     engine = data.get("engine", {})
-    if set(engine) - {"checkpoint_every", "lane_growth", "max_waste"}:
+    if set(engine) - {"checkpoint_every", "lane_growth", "max_waste", "threads"}:
         raise ConfigError(
-            f"{where}: [engine] takes only checkpoint_every, lane_growth and max_waste"
+            f"{where}: [engine] takes only checkpoint_every, lane_growth, max_waste and threads"
         )
+    threads = engine.get("threads")
+    if threads is not None:
+        _positive_int(f"{where}: engine.threads", threads)
     growth = _positive_int(f"{where}: engine.lane_growth", engine.get("lane_growth", 2))
     if growth < 2:
         raise ConfigError(f"{where}: engine.lane_growth must be at least 2")
@@ -208,6 +217,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
         ),
         lane_growth=growth,
         max_waste=float(max_waste),
+        threads=threads,
     )
     _check_buildable(cfg, where)
     return cfg

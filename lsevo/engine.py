@@ -26,13 +26,14 @@ from __future__ import annotations
 import itertools
 import time
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache, partial
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pandas as pd
 from jax._src import distributed as jax_distributed  # the coordination client (barriers)
@@ -40,13 +41,13 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from lsevo import backend, cpg, learners, robots
 from lsevo import batch as padded
-from lsevo import cpg, learners, robots
 from lsevo.body import Module
 from lsevo.config import ExperimentConfig
 from lsevo.learners import Strategy
-from lsevo.model import SimConfig
-from lsevo.trial import num_periods, rollout
+from lsevo.model import SimConfig, mj_model
+from lsevo.trial import num_periods, rollout, speeds_c_many
 
 
 class RunId(NamedTuple):
@@ -77,75 +78,132 @@ class Group:
 
 @dataclass(frozen=True)
 class SimBatch:
-    """Bodies simulated together: their padded batch and CPG wirings, and the arguments of the
-    compiled simulation, whose shapes depend on the batch's layout and robot count alone."""
+    """Bodies simulated together. On MJX: their padded batch and CPG wirings, and the arguments
+    of the compiled simulation, whose shapes depend on the batch's layout and robot count
+    alone. On MuJoCo C (`batch` None): each body's own model and network, no padding."""
 
     robots: tuple[str, ...]
-    batch: padded.PaddedBatch
-    wiring: cpg.Wiring  # stacked, leading axis = robot; width = the union's hinges
-    hinge_index: np.ndarray  # (robots, union hinges) batch.hinge_index padded with nu
-    max_params: int  # width of a parameter row: union hinges + pairs rounded up
+    nets: tuple[cpg.Network, ...]
+    max_params: int  # width of a parameter row: MJX union hinges + pairs rounded up
+    batch: padded.PaddedBatch | None = None
+    wiring: cpg.Wiring | None = None  # stacked, leading axis = robot; width = union's hinges
+    hinge_index: np.ndarray | None = None  # (robots, union hinges) padded with nu
+    models: tuple[mujoco.MjModel, ...] = ()  # MuJoCo C: each robot's own model
 
-    @property
-    def args(self) -> tuple[Any, ...]:
-        """(model, reset data, wiring, hinge index) as `simulator` takes them."""
-        return self.batch.mjx_model, self.batch.data0, self.wiring, self.hinge_index
+    def args(self, lanes: int) -> tuple[Any, ...]:
+        """(model, reset data, wiring, hinge index) as `simulator` takes them for `lanes`
+        lanes; on Warp the reset data is (Warp data sized for the lanes, robots' qpos0)."""
+        mx = self.batch.mjx_model
+        if self.batch.data0 is not None:
+            return mx, self.batch.data0, self.wiring, self.hinge_index
+        qpos0 = np.stack([m.qpos0 for m in self.batch.mj_models]).astype(np.float32)
+        data0 = backend.reset_data(self.batch.mj_models[0], mx, lanes)
+        return mx, (data0, qpos0), self.wiring, self.hinge_index
 
 
 def _stack(trees: Sequence[Any]) -> Any:
     return jax.tree.map(lambda *leaves: jnp.stack(leaves), *trees)
 
 
-def _sim_batch(
-    names: Sequence[str], bodies: Sequence[Module], cfg: ExperimentConfig, base=None
+def sim_batch(
+    names: Sequence[str],
+    bodies: Sequence[Module],
+    sim: SimConfig,
+    rule: cpg.Rule = "within2",
+    base: padded.Layout | None = None,
 ) -> SimBatch:
     """The padded batch of these bodies (grown from layout `base` where given), its wirings
     padded to the union's hinges and to 8 * 2^k pairs, so that batches of one layout share
-    every shape."""
-    batch = padded.compile(bodies, cfg.sim, base)
-    nets = [cpg.network(body, cfg.neighbours) for body in bodies]
+    every shape; on MuJoCo C (sim.impl, resolved), the bodies' own models."""
+    nets = tuple(cpg.network(body, rule) for body in bodies)
+    if sim.impl == "c":
+        models = tuple(mj_model(body, sim) for body in bodies)
+        return SimBatch(tuple(names), nets, max(n.num_params for n in nets), models=models)
+    batch = padded.compile(bodies, sim, base)
     hinges, pairs = batch.num_actuators, lane_count(max(1, *(len(n.pairs) for n in nets)))
     index = np.full((len(bodies), hinges), hinges, np.int32)
     index[:, : batch.max_hinges] = batch.hinge_index
     return SimBatch(
         robots=tuple(names),
+        nets=nets,
+        max_params=hinges + pairs,
         batch=batch,
         wiring=_stack([cpg.wiring(n, hinges, pairs) for n in nets]),
         hinge_index=index,
-        max_params=hinges + pairs,
     )
 
 
 def _sim_batches(
-    cfg: ExperimentConfig, bodies: Sequence[Module], layout: padded.Layout | None = None
+    cfg: ExperimentConfig,
+    sim: SimConfig,
+    bodies: Sequence[Module],
+    layout: padded.Layout | None = None,
 ) -> list[SimBatch]:
-    """The padded batches of the bodies of cfg.robots (in that order): grouped by
-    `padded.group`, or, with a `layout`, one batch of them all grown from it."""
+    """The batches of the bodies of cfg.robots (in that order): on MJX grouped by
+    `padded.group`, or, with a `layout`, one batch of them all grown from it; on MuJoCo C one
+    batch of them all (each keeps its own model)."""
     groups = (
         [list(range(len(bodies)))]
-        if layout is not None
-        else padded.group(bodies, cfg.sim, cfg.max_waste)
+        if layout is not None or sim.impl == "c"
+        else padded.group(bodies, sim, cfg.max_waste)
     )
     return [
-        _sim_batch([cfg.robots[i] for i in g], [bodies[i] for i in g], cfg, layout) for g in groups
+        sim_batch([cfg.robots[i] for i in g], [bodies[i] for i in g], sim, cfg.neighbours, layout)
+        for g in groups
     ]
 
 
 @cache
 def simulator(cfg: SimConfig, periods: int) -> Any:
-    """The jitted simulation of lanes: (model, data0, wiring, hinge_index, slots, params) ->
-    speeds (cm/s), lane i running params[i] on robot slots[i] of a padded batch (stacked
+    """The jitted simulation of lanes on MJX: (model, data0, wiring, hinge_index, slots, params)
+    -> speeds (cm/s), lane i running params[i] on robot slots[i] of a padded batch (stacked
     arguments, SimBatch.args). One per (cfg, periods), shared by every engine: batches of one
-    layout and robot count reuse its compiled code."""
+    layout and robot count reuse its compiled code. On Warp, the lanes' model and reset state
+    are gathered once for the whole batch of worlds (lsevo.backend.lane_model)."""
+    warp = cfg.impl == "warp"
 
     def lanes(mx, data0, wiring, hinge_index, slots, params):
+        if warp:
+            mx, (data0, qpos0) = backend.lane_model(mx, slots), data0
+
         def lane(slot, p):
             pick = lambda tree: jax.tree.map(lambda a: a[slot], tree)  # noqa: E731
-            return rollout(pick(mx), pick(data0), pick(wiring), hinge_index[slot], cfg, periods, p)
+            model, d0 = (mx, data0.replace(qpos=qpos0[slot])) if warp else (pick(mx), pick(data0))
+            return rollout(model, d0, pick(wiring), hinge_index[slot], cfg, periods, p)
 
         return jax.vmap(lane)(slots, params)
 
     return jax.jit(lanes)
+
+
+def simulate_c(
+    sim: SimBatch, cfg: SimConfig, periods: int, slots: Any, params: Any, threads: int | None
+) -> np.ndarray:
+    """Speeds (cm/s) of lanes on MuJoCo C: lane i runs params[i] on robot slots[i] of the
+    batch, on that robot's own model; every lane's trial goes to one pool of threads."""
+    slots, params = np.asarray(slots), np.asarray(params)
+    lanes = [np.flatnonzero(slots == r) for r in range(len(sim.robots))]
+    jobs = [
+        (sim.models[r], sim.nets[r], params[i, : sim.nets[r].num_params])
+        for r, i in enumerate(lanes)
+        if len(i)
+    ]
+    speeds = np.full(len(slots), np.nan)
+    done = speeds_c_many(jobs, cfg, periods, threads)
+    for i, s in zip([i for i in lanes if len(i)], done, strict=True):
+        speeds[i] = s
+    return speeds
+
+
+def batch_trial(
+    sim: SimBatch, cfg: SimConfig, periods: int, threads: int | None = None
+) -> Callable[[Any, Any], jax.Array]:
+    """The engine's simulation of a batch as a function (slots (B,), params (B, max_params))
+    -> speeds (B,) cm/s, lane i running params[i] on robot slots[i] (benchmarks, tests)."""
+    if cfg.impl == "c":
+        return lambda slots, params: simulate_c(sim, cfg, periods, slots, params, threads)
+    run = simulator(cfg, periods)
+    return lambda slots, params: run(*sim.args(len(slots)), jnp.asarray(slots), params)
 
 
 def _where_asked(asked: jax.Array, told: Any, state: Any) -> Any:
@@ -248,18 +306,27 @@ class Engine:
         bodies: Mapping[str, Module] | None = None,
         run_keys: Sequence[jax.Array] | None = None,
         layout: padded.Layout | None = None,
+        impl: str | None = None,
     ):
         """The plan of `cfg`. Optional: `bodies`, the bodies of robot names in cfg.robots
         (others are `robots.resolve`d); `run_keys`, one PRNG key per run in `runs` order
         (default `run_key(cfg.seed, run)`); `layout`, simulate all robots in one padded batch
-        grown from this layout (`lsevo.batch.grown`) instead of grouping them."""
+        grown from this layout (`lsevo.batch.grown`) instead of grouping them; `impl`, the
+        simulator in place of cfg's (a resumed experiment keeps the one it started with)."""
         self.cfg = cfg
+        self.sim = backend.resolved(cfg.sim if impl is None else cfg.sim.replace(impl=impl))
+        backend.check_available(self.sim.impl)
+        if self.sim.impl == "c" and jax.process_count() > 1:
+            raise ValueError(
+                'impl = "c" steps trials on this host\'s cores; under jax.distributed every '
+                "process would repeat them: run one process per host with an MJX impl"
+            )
         given = bodies or {}
         body_of = {
             name: given[name] if name in given else robots.resolve(name)[1] for name in cfg.robots
         }
-        self.sims = _sim_batches(cfg, [body_of[name] for name in cfg.robots], layout)
-        self.periods = num_periods(cfg.trial_seconds, cfg.sim)
+        self.sims = _sim_batches(cfg, self.sim, [body_of[name] for name in cfg.robots], layout)
+        self.periods = num_periods(cfg.trial_seconds, self.sim)
         self.runs = [
             RunId(learner, robot, rep)
             for learner in cfg.learners
@@ -295,14 +362,16 @@ class Engine:
             raise ValueError(f"got {len(run_keys)} keys for {len(self.runs)} runs")
         self._keys = [jnp.stack([run_keys[i] for i in g.runs]) for g in self.groups]
         self.mesh = Mesh(np.array(jax.devices()), ("runs",))
-        replicated = NamedSharding(self.mesh, P())
-        self._sim_args = [
-            jax.tree.map(lambda x: _put(x, replicated), sim.args) for sim in self.sims
-        ]
+        self._sim_args = cache(self._place_args)  # per (batch, lanes): MJX's arguments
         self.ask = jax.jit(self._ask_all)
         self._scatter_tell = jax.jit(self._told)  # traced anew where other batches ran
         self._gather: dict[tuple[int, ...], Any] = {}  # the jitted _lanes per lane counts
         self._compiled: dict[Any, Any] = {}  # executables per call signature (jax.distributed)
+
+    def _place_args(self, s: int, lanes: int) -> tuple[Any, ...]:
+        """Padded batch s's simulation arguments for `lanes` lanes, on every device."""
+        replicated = NamedSharding(self.mesh, P())
+        return jax.tree.map(lambda x: _put(x, replicated), self.sims[s].args(lanes))
 
     def _sharding(self, size: int) -> NamedSharding:
         """Split a leading axis of `size` over the devices where it divides evenly."""
@@ -417,21 +486,27 @@ class Engine:
 
     def tick(self, states: list[Any], tick: int, timer: dict[str, float] | None = None):
         """One ask / simulate / tell round: (states, rows of this tick as a DataFrame, lanes
-        per padded batch). With a `timer`, adds the wall seconds of each phase (ask, lanes,
-        simulate, tell, rows) into it."""
+        per padded batch; on MuJoCo C the trials run). With a `timer`, adds the wall seconds
+        of each phase (ask, lanes, simulate, tell, rows) into it."""
         clock = PhaseClock(timer)
         used = to_host([s.progress.used for s in states])
         xs, masks, asked_states, counts = self._synced(self.ask, states, jnp.int32(tick))
-        lanes = tuple(lane_count(int(c), self.cfg.lane_growth) for c in to_host(counts))
+        counts = [int(c) for c in to_host(counts)]
+        if self.sim.impl == "c":  # idle lanes cost nothing: one shape, one compile of tell
+            lanes = tuple(
+                c and sum(masks[k].size for k in g)
+                for c, g in zip(counts, self.groups_of, strict=True)
+            )
+        else:
+            lanes = tuple(lane_count(c, self.cfg.lane_growth) for c in counts)
         clock("ask")
         if lanes not in self._gather:
             self._gather[lanes] = jax.jit(partial(self._lanes, lanes))
         requests = self._synced(self._gather[lanes], xs, masks)
         clock("lanes", requests)
-        simulate = simulator(self.cfg.sim, self.periods)
         speeds = [
-            None if r is None else self._synced(simulate, *self._sim_args[s], *r[:2])
-            for s, r in enumerate(requests)
+            None if r is None else self._simulate(s, r, c)
+            for s, (r, c) in enumerate(zip(requests, counts, strict=True))
         ]
         clock("simulate", speeds)
         orders = [None if r is None else r[2] for r in requests]
@@ -439,7 +514,21 @@ class Engine:
         clock("tell", (states, fitness))
         rows = self._rows(used, *to_host((xs, masks, fitness)))
         clock("rows")
-        return states, rows, lanes
+        return states, rows, tuple(counts) if self.sim.impl == "c" else lanes
+
+    def _simulate(self, s: int, request: tuple[Any, ...], count: int) -> jax.Array:
+        """Speeds of padded batch s's lanes (slots, params) of which the first `count` are real
+        requests: on MJX all lanes in one compiled call; on MuJoCo C the real ones alone."""
+        slots, params = request[:2]
+        if self.sim.impl == "c":
+            real = to_host((slots[:count], params[:count]))
+            speeds = np.full(len(slots), np.nan, np.float32)
+            speeds[:count] = simulate_c(
+                self.sims[s], self.sim, self.periods, *real, self.cfg.threads
+            )
+            return jnp.asarray(speeds)
+        simulate = simulator(self.sim, self.periods)
+        return self._synced(simulate, *self._sim_args(s, len(slots)), slots, params)
 
     def _rows(self, used, xs, masks, fitness) -> pd.DataFrame:
         frames = []

@@ -30,7 +30,7 @@ from typing import Any, NamedTuple, Protocol
 import jax
 import numpy as np
 
-from lsevo import results
+from lsevo import backend, results
 from lsevo.config import ExperimentConfig, sim_config
 from lsevo.engine import Engine, PhaseClock, any_process, is_key, to_host
 
@@ -95,10 +95,12 @@ class Configured(Protocol):
     def to_dict(self) -> dict[str, Any]: ...
 
 
-def physics(cfg: Configured) -> dict[str, Any]:
-    """Every SimConfig field the config's trials run with, defaults included, as JSON data: a
-    change of lsevo's defaults must not slip into a resumed experiment."""
+def physics(cfg: Configured, impl: str | None = None) -> dict[str, Any]:
+    """Every SimConfig field the config's trials run with, defaults included, the simulator
+    resolved (or `impl`), as JSON data: a change of lsevo's defaults, or of the machine that
+    "auto" picks a simulator for, must not slip into a resumed experiment."""
     sim = sim_config(cfg.to_dict().get("simulation", {}))
+    sim = backend.resolved(sim if impl is None else sim.replace(impl=impl))
     return json.loads(json.dumps(dataclasses.asdict(sim)))
 
 
@@ -117,8 +119,9 @@ def manifest(cfg: Configured) -> dict[str, Any]:
 
 def open_directory(
     cfg: Configured, out: Path, write: Callable[[Path, dict], Any] = results.write_manifest
-) -> None:
-    """Create DIR with its manifest (by `write`), or check that an existing DIR holds `cfg`.
+) -> str:
+    """Create DIR with its manifest (by `write`), or check that an existing DIR holds `cfg`;
+    returns the simulator (impl) to run on: where cfg says "auto", the one DIR started with.
 
     Processes that start on one DIR together (shards) may all write the manifest: it is
     written atomically, each one the same config."""
@@ -126,8 +129,9 @@ def open_directory(
     if not path.exists():
         others = [p for p in out.iterdir() if p.name != path.name] if out.exists() else []
         if not others:
-            write(out, manifest(cfg))
-            return
+            written = manifest(cfg)
+            write(out, written)
+            return written["physics"]["impl"]
         if not path.exists():  # not written in the meantime by a process beside this one
             raise ExperimentError(f"{out} exists, is not empty and has no {results.MANIFEST}")
     try:
@@ -149,7 +153,10 @@ def open_directory(
             f"{out} holds an experiment made with a different config "
             f"(differs in {', '.join(diff)}); use another --out"
         )
-    now = physics(cfg)
+    if then is not None:
+        then = {"impl": "jax", **then}  # MJX-JAX was the only simulator before impl existed
+    asked = sim_config(cfg.to_dict().get("simulation", {})).impl
+    now = physics(cfg, then["impl"] if then is not None and asked == "auto" else None)
     if then is not None and then != now:
         changed = ", ".join(
             f"{k} {then.get(k)!r} -> {now.get(k)!r}" for k in now if then.get(k) != now.get(k)
@@ -158,6 +165,7 @@ def open_directory(
             f"{out} was made with other physics settings than this lsevo's defaults give "
             f"({changed}); set them in [simulation] to resume, or use another --out"
         )
+    return now["impl"]
 
 
 def _save_state(out: Path, tick: int, states: list[Any], parts: list[str]) -> None:
@@ -250,9 +258,8 @@ def run(
     """
     out, first = Path(out), jax.process_index() == 0
     show_progress &= first
-    if first:
-        open_directory(cfg, out)
-    engine = Engine(cfg)
+    impl = open_directory(cfg, out) if first else None
+    engine = Engine(cfg, impl=impl)
     tick, states, parts = _restore(out, engine.init(), tidy=first)
     states = engine.place(states)
     done = engine.evaluations(states)

@@ -43,6 +43,7 @@ PLATE_SIZE, PLATE_MASS, PLATE_X = (0.002, 0.053, 0.053), 0.020, 0.03015
 JOINT_X = 0.0345  # joint axis distance from the parent slot
 HINGE_CHILD_X = 0.03115  # child slot beyond the servo origin
 FACE_ANGLE = {"front": 0.0, "left": 90.0, "back": 180.0, "right": -90.0}
+IMPLS = ("auto", "jax", "warp", "c")  # simulators: see SimConfig.impl and lsevo.backend
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,9 @@ class SimConfig:
     # physics steps per loop iteration within a control period (lax.scan's unroll): fewer loop
     # round trips for a longer compile; the same physics (docs/performance.md, the levers)
     unroll: int = 1
+    # the simulator (lsevo.backend): "jax" (MJX), "warp" (MJX on MuJoCo Warp), "c" (MuJoCo C),
+    # or "auto": MuJoCo C where JAX runs on the CPU, MJX-JAX on an accelerator
+    impl: str = "auto"
 
     def __post_init__(self) -> None:
         ratio = self.control_period / self.timestep
@@ -92,6 +96,10 @@ class SimConfig:
             raise ValueError(
                 f"SimConfig: unroll {self.unroll} must be between 1 and the {self.substeps} "
                 "physics steps of a control period"
+            )
+        if self.impl not in IMPLS:
+            raise ValueError(
+                f"SimConfig: impl must be one of {', '.join(map(repr, IMPLS))}, not {self.impl!r}"
             )
         if self.collision not in ("spheres", "boxes"):
             raise ValueError(

@@ -2,15 +2,22 @@
 
 Speed (cm/s) = planar (x, y) displacement of the core between start and end / T. The CPG is
 stepped once per control period; within a period the servo set-point slews towards the CPG
-target at the servo's speed limit each physics step. A trial whose state goes non-finite
-returns NaN; it never raises inside a batch. The same controls drive MJX (`make_trial`) and
-MuJoCo's C simulator (`speeds_c`), so the two can be compared one for one.
+target at the servo's speed limit each physics step. A trial whose state goes non-finite (or
+that MuJoCo C reset after a blow-up, or that overflowed MuJoCo Warp's buffers) returns NaN; it
+never raises inside a batch. The same controls drive MJX (`rollout`, on MJX-JAX or MJX-Warp)
+and MuJoCo's C simulator (`speeds_c`: the CPG is open-loop, so a trial's set-points are a
+function of its parameters and are computed in JAX before the physics runs), so the
+simulators can be compared one for one; `make_trial` runs whichever `SimConfig.impl` names.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+import threading
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from functools import cache
 
 import jax
 import jax.numpy as jnp
@@ -18,7 +25,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from lsevo import cpg
+from lsevo import backend, cpg
 from lsevo.body import Module
 from lsevo.model import SimConfig, mj_model, mjx
 
@@ -115,21 +122,34 @@ def rollout(
     n = wiring.hinge_mask.shape[0]
     init = (data0, cpg.initial_state(n, params.dtype), jnp.zeros(n, params.dtype), jnp.array(True))
     (data, _, _, finite), _ = jax.lax.scan(period, init, None, length=periods)
+    finite &= ~backend.overflowed(data)
     speed = planar_speed(data.qpos, data0.qpos, periods * cfg.control_period)
     return jnp.where(finite, speed, jnp.nan)
 
 
 def make_trial(
-    body: Module, cfg: SimConfig = SimConfig(), seconds: float = 60.0, rule: cpg.Rule = "within2"
+    body: Module,
+    cfg: SimConfig = SimConfig(),
+    seconds: float = 60.0,
+    rule: cpg.Rule = "within2",
+    threads: int | None = None,
 ) -> Callable[[jax.Array], jax.Array]:
-    """A jitted function params (B, d) in [0, 1] -> speeds (B,) in cm/s, vmapped on MJX."""
+    """A function params (B, d) in [0, 1] -> speeds (B,) in cm/s on cfg's simulator: jitted and
+    vmapped on MJX ("jax", "warp"), or MuJoCo C on `threads` threads (default: every core)."""
+    cfg = backend.resolved(cfg)
     net = cpg.network(body, rule)
     periods = num_periods(seconds, cfg)
     model = mj_model(body, cfg)
-    mx = mjx.put_model(model)
-    data0 = mjx.make_data(mx)
-    wiring, hinges = cpg.wiring(net), jnp.arange(net.num_hinges)
-    run = jax.jit(jax.vmap(lambda p: rollout(mx, data0, wiring, hinges, cfg, periods, p)))
+    if cfg.impl == "c":
+        run = lambda p: speeds_c_many([(model, net, np.asarray(p))], cfg, periods, threads)[0]  # noqa: E731
+    else:
+        mx = backend.put_model(model, cfg.impl)
+        wiring, hinges = cpg.wiring(net), jnp.arange(net.num_hinges)
+        lanes = jax.jit(
+            jax.vmap(lambda d0, p: rollout(mx, d0, wiring, hinges, cfg, periods, p), (None, 0))
+        )
+        data0 = cache(lambda n: backend.reset_data(model, mx, n))  # Warp: sized per batch
+        run = lambda p: lanes(data0(len(p)), p)  # noqa: E731
 
     def trial(params: jax.Array) -> jax.Array:
         params = jnp.asarray(params, jnp.float32)
@@ -138,7 +158,13 @@ def make_trial(
 
     trial.network = net
     trial.model = model
+    trial.cfg = cfg
     return trial
+
+
+# Set-points are computed this many controllers at a time (the last call padded): one shape,
+# so a controller's set-points do not depend on the batch it came in, and memory stays bounded.
+SETPOINT_ROWS = 32
 
 
 def setpoints(net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array) -> jax.Array:
@@ -155,12 +181,92 @@ def setpoints(net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array)
     return jax.lax.scan(physics, jnp.zeros(net.num_hinges, params.dtype), per_step)[1]
 
 
+@cache
+def _setpoints_fn(net: cpg.Network, cfg: SimConfig, periods: int) -> Callable:
+    return jax.jit(jax.vmap(lambda p: setpoints(net, cfg, periods, p)))
+
+
+def _setpoint_chunks(net: cpg.Network, cfg: SimConfig, periods: int, params: np.ndarray):
+    """(first row, set-points (rows, steps, n) float64) of `params`, SETPOINT_ROWS at a time."""
+    fn = _setpoints_fn(net, cfg, periods)
+    params = np.asarray(params, np.float64 if jax.config.x64_enabled else np.float32)
+    for start in range(0, len(params), SETPOINT_ROWS):
+        chunk = params[start : start + SETPOINT_ROWS]
+        padded = np.zeros((SETPOINT_ROWS, params.shape[1]), params.dtype)
+        padded[: len(chunk)] = chunk
+        yield start, np.asarray(fn(padded), np.float64)[: len(chunk)]
+
+
 def batch_setpoints(
     net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array
 ) -> np.ndarray:
     """`setpoints` of a batch of controllers (B, d): (B, periods * substeps, n) on the host,
-    the precomputed controls of MuJoCo C and of bare MJX stepping."""
-    return np.asarray(jax.jit(jax.vmap(lambda p: setpoints(net, cfg, periods, p)))(params))
+    float64, the precomputed controls of MuJoCo C and of bare MJX stepping."""
+    chunks = [u for _, u in _setpoint_chunks(net, cfg, periods, np.asarray(params))]
+    return (
+        np.concatenate(chunks) if chunks else np.zeros((0, periods * cfg.substeps, net.num_hinges))
+    )
+
+
+def reset_state(model: mujoco.MjModel) -> np.ndarray:
+    """The model's full-physics state at reset (time, qpos, qvel, ...)."""
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, mujoco.MjData(model), state, spec)
+    return state
+
+
+def speed_c(state0: np.ndarray, final: np.ndarray, steps: int, cfg: SimConfig) -> float:
+    """Speed (cm/s) of a MuJoCo C trial from its first and last full-physics states; NaN if
+    the state is not finite or MuJoCo reset the simulation on the way (its clock restarted)."""
+    seconds = steps * cfg.timestep
+    if not np.isfinite(final).all() or abs(final[0] - state0[0] - seconds) > cfg.timestep / 2:
+        return float("nan")
+    # Full-physics state: time, then qpos (free joint first: x, y, z, quaternion, hinges).
+    return float(100.0 * np.linalg.norm(final[1:3] - state0[1:3]) / seconds)
+
+
+def speeds_c_many(
+    jobs: Sequence[tuple[mujoco.MjModel, cpg.Network, np.ndarray]],
+    cfg: SimConfig,
+    periods: int,
+    threads: int | None = None,
+) -> list[np.ndarray]:
+    """Speeds (cm/s, NaN if unstable) of each job's controllers (B_k, d_k) on its own model in
+    MuJoCo C. Every trial of every job goes to one pool of `threads` threads (default: one per
+    core), one `mujoco.rollout` each; set-points are computed SETPOINT_ROWS at a time while the
+    pool steps the previous ones, so memory holds a few chunks, whatever the batch."""
+    steps = periods * cfg.substeps
+    out = [np.full(len(params), np.nan) for _, _, params in jobs]
+    local = threading.local()
+
+    def trial(k: int, model: mujoco.MjModel, state0: np.ndarray, controls: np.ndarray, i: int):
+        datas = local.__dict__.setdefault("datas", {})
+        data = datas.setdefault(id(model), mujoco.MjData(model))
+        state, _ = mj_rollout.rollout(model, data, state0[None], controls[None], nstep=steps)
+        out[k][i] = speed_c(state0, state[0, -1], steps, cfg)
+
+    threads = max(1, min(threads or os.cpu_count() or 1, sum(len(p) for _, _, p in jobs)))
+    pending: deque[list[Future]] = deque()
+    with ThreadPoolExecutor(threads) as pool:
+        for k, (model, net, params) in enumerate(jobs):
+            if model.nu != net.num_hinges:
+                raise ValueError(
+                    f"job {k}: the model has {model.nu} servos for {net.num_hinges} hinges"
+                )
+            state0 = reset_state(model)
+            for start, controls in _setpoint_chunks(net, cfg, periods, params):
+                pending.append(
+                    [
+                        pool.submit(trial, k, model, state0, u, start + i)
+                        for i, u in enumerate(controls)
+                    ]
+                )
+                while len(pending) > 2:
+                    [f.result() for f in pending.popleft()]
+        for futures in pending:
+            [f.result() for f in futures]
+    return out
 
 
 def rollout_c(
@@ -171,32 +277,28 @@ def rollout_c(
     rule: cpg.Rule = "within2",
     threads: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Trials in MuJoCo's C simulator (float64), one thread per core.
+    """Trials in MuJoCo's C simulator (float64), one thread per core, keeping every state.
 
     Returns (states (B, steps + 1, nstate): full-physics states from the reset state on,
-    speeds (B,) in cm/s, NaN where the simulation went non-finite).
+    speeds (B,) in cm/s, NaN where the simulation went unstable, as `speeds_c` gives them).
     """
     net = cpg.network(body, rule)
-    params = jnp.asarray(params, jnp.float64 if jax.config.x64_enabled else jnp.float32)
+    params = np.asarray(params, np.float64 if jax.config.x64_enabled else np.float32)
     _check_params(params, net)
     periods = num_periods(seconds, cfg)
     model = mj_model(body, cfg)
-    controls = batch_setpoints(net, cfg, periods, params).astype(np.float64)
-    states = step_c(model, controls, threads)
-    # Full-physics state: time, then qpos (free joint first: x, y, z, quaternion, hinges).
-    finite = np.isfinite(states).all(axis=(1, 2))
-    moved = np.linalg.norm(states[:, -1, 1:3] - states[:, 0, 1:3], axis=1)
-    speed = 100.0 * moved / (periods * cfg.control_period)
-    return states, np.where(finite, speed, np.nan)
+    states = step_c(model, batch_setpoints(net, cfg, periods, params), threads)
+    steps = states.shape[1] - 1
+    speeds = np.array(
+        [speed_c(states[i, 0], states[i, -1], steps, cfg) for i in range(len(states))]
+    )
+    return states, speeds
 
 
 def step_c(model: mujoco.MjModel, controls: np.ndarray, threads: int | None = None) -> np.ndarray:
     """Full-physics states (B, steps + 1, nstate) of `model` driven by controls (B, steps, nu)
     from its reset state, stepped by MuJoCo C with one thread per core (`threads` to cap)."""
-    data = mujoco.MjData(model)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.zeros(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, state0, spec)
+    state0 = reset_state(model)
     threads = min(threads or os.cpu_count() or 1, len(controls))
     datas = [mujoco.MjData(model) for _ in range(threads)]
     with mj_rollout.Rollout(nthread=threads) as pool:
@@ -212,5 +314,9 @@ def speeds_c(
     rule: cpg.Rule = "within2",
     threads: int | None = None,
 ) -> np.ndarray:
-    """Speeds (cm/s) of the same trials stepped by MuJoCo's C simulator; see `rollout_c`."""
-    return rollout_c(body, params, cfg, seconds, rule, threads)[1]
+    """Speeds (cm/s, NaN if unstable) of trials in MuJoCo's C simulator (`speeds_c_many`)."""
+    net = cpg.network(body, rule)
+    params = np.asarray(params)
+    _check_params(params, net)
+    model = mj_model(body, cfg)
+    return speeds_c_many([(model, net, params)], cfg, num_periods(seconds, cfg), threads)[0]

@@ -44,7 +44,7 @@ def episodes(params):
 
 
 def test_env_physics_is_the_trials_for_the_same_actions(params, episodes):
-    trial = make_trial(BODY, SimConfig(), SECONDS)
+    trial = make_trial(BODY, SimConfig(impl="jax"), SECONDS)  # the env steps MJX-JAX
     np.testing.assert_array_equal(np.asarray(episodes[0]), np.asarray(trial(params)))
 
 

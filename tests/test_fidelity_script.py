@@ -64,7 +64,7 @@ def test_settings_on_mjx_run_the_controllers_in_mjx(measured, tmp_path):
     result = json.loads(out.read_text())
     assert result["engine"] == "mjx" and result["device"] == str(jax.devices()[0])
     params = np.asarray(json.loads(selected.read_text())["robots"]["spider"]["params"])
-    mjx_speeds = make_trial(robots.load("spider"), SimConfig(), 0.5)(params)
+    mjx_speeds = make_trial(robots.load("spider"), SimConfig(impl="jax"), 0.5)(params)
     spider = result["settings"][0]["robots"]["spider"]
     np.testing.assert_allclose(spider["speeds"], mjx_speeds, rtol=1e-6)
 

@@ -1,4 +1,4 @@
-"""A short trial on MJX (CPU) against MuJoCo's C simulator, invariants and bad input."""
+"""A short trial on MJX-JAX (CPU) against MuJoCo's C simulator, invariants and bad input."""
 
 import jax
 import numpy as np
@@ -10,11 +10,12 @@ from lsevo.model import SimConfig
 from lsevo.trial import make_trial, num_periods, speeds_c
 
 SECONDS = 1.0  # short: an MJX rollout compiles in tens of seconds on a CPU
+MJX = SimConfig(impl="jax")  # "auto" is MuJoCo C on a CPU
 
 
 @pytest.fixture(scope="module")
 def spider_trial():
-    return make_trial(robots.load("spider"), SimConfig(), SECONDS)
+    return make_trial(robots.load("spider"), MJX, SECONDS)
 
 
 @pytest.fixture(scope="module")
@@ -68,8 +69,8 @@ def test_trial_length_must_be_whole_control_periods():
 def test_unrolled_physics_loop_gives_the_same_speeds():
     body = parse("core{front: H[B], back: H[B]}")
     params = jax.random.uniform(jax.random.key(1), (3, cpg.network(body).num_params))
-    plain = make_trial(body, SimConfig(), 0.5)(params)
-    unrolled = make_trial(body, SimConfig(unroll=5), 0.5)(params)
+    plain = make_trial(body, MJX, 0.5)(params)
+    unrolled = make_trial(body, MJX.replace(unroll=5), 0.5)(params)
     np.testing.assert_allclose(unrolled, plain, rtol=1e-5)
     with pytest.raises(ValueError, match="unroll 26 must be between 1 and the 25"):
         SimConfig(unroll=26)

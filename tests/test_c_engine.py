@@ -1,0 +1,153 @@
+"""MuJoCo C as the engine's simulator (impl "c"): the same trials as `speeds_c`, faults, memory."""
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+
+from lsevo import backend, config, cpg, robots
+from lsevo.engine import Engine, batch_trial, sim_batch
+from lsevo.model import SimConfig, mj_model
+from lsevo.trial import (
+    SETPOINT_ROWS,
+    batch_setpoints,
+    make_trial,
+    num_periods,
+    reset_state,
+    speed_c,
+    speeds_c,
+    speeds_c_many,
+)
+
+C = SimConfig(impl="c")
+TICKS = """
+[experiment]
+learners = ["revde", "random"]
+robots = ["spider", "gecko"]
+repetitions = 2
+budget = 40
+trial_seconds = 0.5
+seed = 5
+[simulation]
+impl = "c"
+"""
+
+
+def test_auto_is_mujoco_c_on_a_cpu():
+    assert jax.default_backend() == "cpu"
+    assert backend.resolve("auto") == "c" and backend.resolved(SimConfig()).impl == "c"
+    assert backend.resolve("warp") == "warp"
+    with pytest.raises(ValueError, match="impl must be one of"):
+        SimConfig(impl="mjx")
+
+
+def test_engine_ticks_give_the_speeds_of_speeds_c(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text(TICKS)
+    engine = Engine(config.load(path))
+    assert engine.sim.impl == "c" and len(engine.sims) == 1 and engine.sims[0].batch is None
+    states, rows = engine.init(), []
+    for tick in range(2):
+        states, frame, lanes = engine.tick(states, tick)
+        assert sum(lanes) == len(frame)  # MuJoCo C runs the real requests alone
+        rows.append(frame)
+    for robot in ("spider", "gecko"):
+        frame = [f[f.robot == robot] for f in rows]
+        params = np.concatenate([np.stack(f.params.to_numpy()) for f in frame])
+        fitness = np.concatenate([f.fitness.to_numpy() for f in frame])
+        # rows of a tick padded to the widest robot; the robot's own parameters come first
+        d = cpg.network(robots.load(robot)).num_params
+        expected = speeds_c(robots.load(robot), params[:, :d].astype(np.float32), C, 0.5)
+        np.testing.assert_array_equal(fitness, expected.astype(np.float32))  # learners: f32
+
+
+def test_batch_trial_equals_each_robots_own_trial():
+    names = ["spider", "gecko", "snake"]
+    bodies = [robots.load(n) for n in names]
+    sim = sim_batch(names, bodies, C)
+    slots = np.array([2, 0, 1, 0, 2])
+    params = np.asarray(jax.random.uniform(jax.random.key(3), (5, sim.max_params)), np.float32)
+    speeds = batch_trial(sim, C, num_periods(0.5, C), threads=2)(slots, params)
+    for r, body in enumerate(bodies):
+        d = cpg.network(body).num_params
+        own = make_trial(body, C, 0.5)(params[slots == r, :d])
+        np.testing.assert_array_equal(speeds[slots == r], own)
+
+
+def test_set_points_do_not_depend_on_the_batch_they_came_in():
+    body = robots.load("gecko")
+    net, periods = cpg.network(body), num_periods(0.5, C)
+    params = np.asarray(jax.random.uniform(jax.random.key(0), (SETPOINT_ROWS + 5, net.num_params)))
+    together = batch_setpoints(net, C, periods, params)
+    alone = np.concatenate([batch_setpoints(net, C, periods, params[i : i + 1]) for i in (0, 36)])
+    np.testing.assert_array_equal(together[[0, 36]], alone)
+    assert together.shape == (SETPOINT_ROWS + 5, periods * C.substeps, net.num_hinges)
+
+
+def test_many_chunks_and_jobs_share_one_pool():
+    gecko, spider = robots.load("gecko"), robots.load("spider")
+    jobs = []
+    for body, n in ((gecko, 2 * SETPOINT_ROWS + 3), (spider, 4)):
+        net = cpg.network(body)
+        params = np.asarray(jax.random.uniform(jax.random.key(n), (n, net.num_params)))
+        jobs.append((mj_model(body, C), net, params.astype(np.float32)))
+    periods = num_periods(0.25, C)
+    together = speeds_c_many(jobs, C, periods, threads=2)
+    for (model, net, params), speeds in zip(jobs, together, strict=True):
+        one = speeds_c_many([(model, net, params[-3:])], C, periods, threads=1)[0]
+        np.testing.assert_array_equal(speeds[-3:], one)
+        assert np.isfinite(speeds).all() and (speeds > 0).all()
+
+
+def test_speed_is_the_planar_displacement_over_the_trial():
+    state0 = np.zeros(10)
+    final = state0.copy()
+    final[0], final[1:3] = 1.0, (0.03, 0.04)  # 5 cm in 1 s: 200 steps of 5 ms
+    assert speed_c(state0, final, 200, C) == pytest.approx(5.0)
+
+
+def test_a_trial_mujoco_reset_after_a_blow_up_is_unstable():
+    # MuJoCo C resets the data when the acceleration blows up: the state stays finite, but the
+    # clock restarts; the trial must count as unstable, not as a trial from the reset pose.
+    state0 = np.zeros(10)
+    final = state0.copy()
+    final[0] = 0.4  # 0.6 s lost in a 1 s trial
+    assert np.isnan(speed_c(state0, final, 200, C))
+    final[0], final[3] = 1.0, np.inf
+    assert np.isnan(speed_c(state0, final, 200, C))
+
+
+def test_a_real_blow_up_gives_nan():
+    body = robots.load("spider")
+    # 125 ms Euler steps of stiff servos: MuJoCo warns of a huge acceleration and resets
+    wild = SimConfig(impl="c", kp=1e4, timestep=0.125, integrator="Euler")
+    params = np.asarray(jax.random.uniform(jax.random.key(2), (2, 18)), np.float32)
+    model = mj_model(body, wild)
+    net = cpg.network(body)
+    speeds = speeds_c_many([(model, net, params)], wild, num_periods(2.0, wild))[0]
+    assert np.isnan(speeds).all()
+    assert reset_state(model)[0] == 0.0
+
+
+def test_rollout_states_and_speeds_c_agree():
+    from lsevo.trial import rollout_c
+
+    body = robots.load("gecko")
+    params = np.asarray(jax.random.uniform(jax.random.key(4), (3, 13)), np.float32)
+    states, speeds = rollout_c(body, params, C, 0.5)
+    np.testing.assert_array_equal(speeds, speeds_c(body, params, C, 0.5))
+    assert states.shape[:2] == (3, num_periods(0.5, C) * C.substeps + 1)
+    assert (
+        mujoco.mj_stateSize(mj_model(body, C), mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        == (states.shape[2])
+    )
+
+
+def test_threads_is_an_engine_setting_outside_the_experiment(tmp_path):
+    path = tmp_path / "t.toml"
+    path.write_text(TICKS + "[engine]\nthreads = 3\n")
+    cfg = config.load(path)
+    assert cfg.threads == 3 and "threads" not in cfg.to_dict()["engine"]
+    path.write_text(TICKS + "[engine]\nthreads = 0\n")
+    with pytest.raises(config.ConfigError, match="engine.threads must be a positive integer"):
+        config.load(path)
