@@ -1,6 +1,7 @@
 """Experiment configuration: a TOML file read into frozen dataclasses, checked up front.
 
     [experiment]                      # required
+    preset = "paper"                  # optional: a name the report prints
     learners = ["bo", "nipes", "revde"]
     robots = "suite"                  # or a list of suite names / compact-notation bodies
     repetitions = 30
@@ -9,7 +10,7 @@
     seed = 0
 
     [learners.nipes]                  # optional: overrides of a learner's settings
-    threshold_unit = "cm/s"
+    fitness_scale = 0.01
 
     [simulation]                      # optional: overrides of lsevo.model.SimConfig
     timestep = 0.005
@@ -59,6 +60,7 @@ class ExperimentConfig:
     checkpoint_every: int = 1
     lane_growth: int = 2
     max_waste: float = 2.0
+    preset: str = ""  # the protocol preset's name ([experiment] preset), "" for none
 
     @property
     def sim(self) -> SimConfig:
@@ -74,7 +76,8 @@ class ExperimentConfig:
                 "budget": self.budget,
                 "trial_seconds": self.trial_seconds,
                 "seed": self.seed,
-            },
+            }
+            | ({"preset": self.preset} if self.preset else {}),
             "learners": self.learner_overrides,
             "simulation": self.simulation,
             "controller": {"neighbours": self.neighbours},
@@ -149,7 +152,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     missing = [k for k in _REQUIRED if k not in exp]
     if missing:
         raise ConfigError(f"{where}: [experiment] lacks {', '.join(missing)}")
-    extra = set(exp) - set(_REQUIRED) - {"seed"}
+    extra = set(exp) - set(_REQUIRED) - {"seed", "preset"}
     if extra:
         raise ConfigError(f"{where}: unknown key(s) in [experiment]: {sorted(extra)}")
     names = _names(f"{where}: experiment.learners", exp["learners"])
@@ -162,6 +165,9 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     seconds = exp["trial_seconds"]
     if not isinstance(seconds, int | float) or isinstance(seconds, bool) or seconds <= 0:
         raise ConfigError(f"{where}: experiment.trial_seconds must be a positive number")
+    preset = exp.get("preset", "")
+    if not isinstance(preset, str):
+        raise ConfigError(f"{where}: experiment.preset must be a string, got {preset!r}")
     seed = exp.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ConfigError(f"{where}: experiment.seed must be a non-negative integer")
@@ -208,6 +214,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
         ),
         lane_growth=growth,
         max_waste=float(max_waste),
+        preset=preset,
     )
     _check_buildable(cfg, where)
     return cfg

@@ -461,6 +461,8 @@ def experiment_blocks(analysis: Analysis, done: dict[str, Any]) -> list[Block]:
         f"Repetitions: {section['repetitions']}; budget: {section['budget']} evaluations per "
         f"run; trial: {section['trial_seconds']:g} s; seed: {section['seed']}",
     ]
+    if section.get("preset"):
+        facts.insert(0, f"Preset: {section['preset']}")
     if analysis.sources:
         facts.insert(0, f"Results: {', '.join(analysis.sources)}")
     if done["status"] == "complete":
