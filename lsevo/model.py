@@ -34,13 +34,16 @@ from lsevo.body import Module, hinge_paths, walk
 tree_barrier.install()
 cpu_linalg.install()
 
-# Part boxes: full size (x, y, z) in m and mass in kg (robots.md, "V1 module facts").
+# Part boxes: full size (x, y, z) in m and mass in kg (robots.md, "V1 module facts"). Lengths
+# are revolve2 1.2.4's exact ones (issue 28): robots.md rounds three of them (0.0314, 0.0525,
+# 0.0345), which adds up to 0.8 mm along the snake's chain.
 CORE_SIZE, CORE_MASS, CORE_SLOT = (0.089, 0.089, 0.0603), 0.250, 0.0445
-BRICK_SIZE, BRICK_MASS, BRICK_SLOT = (0.06288625, 0.06288625, 0.0603), 0.030, 0.0314
+BRICK_SIZE, BRICK_MASS = (0.06288625, 0.06288625, 0.0603), 0.030
+BRICK_SLOT = BRICK_SIZE[0] / 2  # 0.031443125: children on the brick's faces
 FRAME_SIZE, FRAME_MASS, FRAME_X = (0.018, 0.053, 0.0165891), 0.011, 0.009
-SERVO_SIZE, SERVO_MASS, SERVO_X = (0.0583, 0.0512, 0.020), 0.058, 0.0525
+SERVO_SIZE, SERVO_MASS, SERVO_X = (0.0583, 0.0512, 0.020), 0.058, 0.052525
 PLATE_SIZE, PLATE_MASS, PLATE_X = (0.002, 0.053, 0.053), 0.020, 0.03015
-JOINT_X = 0.0345  # joint axis distance from the parent slot
+JOINT_X = 0.034525  # joint axis distance from the parent slot
 HINGE_CHILD_X = 0.03115  # child slot beyond the servo origin
 FACE_ANGLE = {"front": 0.0, "left": 90.0, "back": 180.0, "right": -90.0}
 
@@ -151,6 +154,7 @@ class _Builder:
     def __init__(self, cfg: SimConfig):
         self.cfg = cfg
         self.parts = 0
+        self.lowest = np.inf  # lowest box corner (m) in the neutral pose, core centre at z = 0
 
     def part(
         self,
@@ -166,6 +170,7 @@ class _Builder:
         neutral pose is `world`); mass from the box, contact per cfg."""
         pose = frame @ _pose((centre_x, 0.0, 0.0), np.eye(3))
         half = np.asarray(size) / 2
+        self.lowest = min(self.lowest, _lowest_corner(world @ pose, half))
         boxes_touch = collides and self.cfg.collision == "boxes"
         ET.SubElement(
             body,
@@ -207,8 +212,9 @@ class _Builder:
         return {"contype": "1" if self.cfg.self_collision else "0", "conaffinity": "1"}
 
 
-def _start_height(cfg: SimConfig) -> float:
-    return CORE_SIZE[2] / 2 + cfg.start_height
+def _lowest_corner(pose: np.ndarray, half: np.ndarray) -> float:
+    """Height of the lowest corner of a box of half-sizes ``half`` at world ``pose``."""
+    return float(pose[2, 3] - np.abs(pose[2, :3]) @ half)
 
 
 def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str:
@@ -237,8 +243,10 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
         "geom",
         {"name": "floor", "type": "plane", "size": "0 0 0.05", "contype": "1", "conaffinity": "1"},
     )
-    core_pose = _pose((0, 0, _start_height(cfg)), np.eye(3))
-    core = ET.SubElement(world, "body", {"name": "core", "pos": _fmt(core_pose[:3, 3])})
+    # built with the core's centre at z = 0, then raised so that the lowest box of the whole body
+    # (not always the core: a brick rolled 90 degrees is 62.9 mm tall) is start_height up
+    core_pose = np.eye(4)
+    core = ET.SubElement(world, "body", {"name": "core"})
     ET.SubElement(core, "freejoint", {"name": "root"})
     actuators = ET.SubElement(root, "actuator")
     build = _Builder(cfg)
@@ -305,6 +313,7 @@ def mjcf(body: Module, cfg: SimConfig = SimConfig(), name: str = "robot") -> str
             slots[path] = (servo_body, {"front": _pose((HINGE_CHILD_X, 0, 0), np.eye(3))})
         else:
             raise ValueError(f"mjcf: unexpected module kind {module.kind!r} at {path}")
+    core.set("pos", _fmt((0.0, 0.0, cfg.start_height - build.lowest)))
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
 

@@ -38,17 +38,18 @@ def _world(m: mujoco.MjModel) -> mujoco.MjData:
 
 
 def test_hinge_geometry_follows_robots_md():
-    # core{front: H[B]}: joint at 0.0445 + 0.0345; brick centre at slot + 0.0525 + 0.03115 + 0.0314.
+    # core{front: H[B]}: joint at 0.0445 + 0.034525; brick centre at slot + 0.052525 + 0.03115 +
+    # 0.031443125 (revolve2 1.2.4's exact lengths; robots.md rounds them to 0.0345, 0.0525, 0.0314)
     m = mj_model(body.parse("core{front: H[B], left: H(90)}"))
     d = _world(m)
     z = d.xpos[1, 2]
-    np.testing.assert_allclose(d.xanchor[1], [0.0445 + 0.0345, 0, z], atol=1e-9)
+    np.testing.assert_allclose(d.xanchor[1], [0.0445 + 0.034525, 0, z], atol=1e-9)
     np.testing.assert_allclose(abs(d.xaxis[1]), [0, 1, 0], atol=1e-9)  # H bends up/down
-    np.testing.assert_allclose(d.xanchor[2], [0, 0.0445 + 0.0345, z], atol=1e-9)
+    np.testing.assert_allclose(d.xanchor[2], [0, 0.0445 + 0.034525, z], atol=1e-9)
     np.testing.assert_allclose(abs(d.xaxis[2]), [0, 0, 1], atol=1e-9)  # H(90) swings sideways
     boxes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
     brick = [g for g in boxes if np.isclose(m.geom_size[g, 0], 0.06288625 / 2)]
-    x = 0.0445 + 0.0525 + 0.03115 + 0.0314
+    x = 0.0445 + 0.052525 + 0.03115 + 0.031443125
     np.testing.assert_allclose(d.geom_xpos[brick[0]], [x, 0, z], atol=1e-9)
 
 
