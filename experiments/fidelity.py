@@ -16,10 +16,13 @@ checked against fidelity):
 (no GPU needed): it measures what the settings cost, apart from MJX.
 
 Controllers per robot: `--random` uniform random ones, plus the `--good` fastest of
-`--candidates` random ones (a quick random search on MJX). Gait speed is chaotic, so the good
-gaits are compared after a 1e-4 nudge of their parameters: selection noise then does not bias
-the MJX side (no winner's curse). The reference phase runs the same controllers in MuJoCo C
-under the reference settings and under lsevo's fast settings, and prints a Markdown table.
+`--candidates` random ones (a quick random search on MJX), plus `--learned` "learned" ones: the
+fastest distinct controllers of a short RevDE learning run of `--learn-budget` trials under the
+fast settings (gaits at the speeds learning reaches, not random search's 1 to 3 cm/s). Gait
+speed is chaotic, so the good and learned gaits are compared after a 1e-4 nudge of their
+parameters: selection noise then does not bias the MJX side (no winner's curse). The reference
+phase runs the same controllers in MuJoCo C under the reference settings and under lsevo's fast
+settings, and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import jax
 import numpy as np
 from scipy import stats
 
-from lsevo import cpg, results, robots
+from lsevo import cpg, learners, results, robots
 from lsevo.cli import setting_label, simulation_setting
 from lsevo.config import sim_config
 from lsevo.model import REFERENCE, SimConfig
@@ -49,6 +52,27 @@ def _trial(body, cfg: SimConfig, seconds: float, engine: str):
         trial = make_trial(body, cfg, seconds)
         return lambda p: np.asarray(trial(p), dtype=float)
     return lambda p: speeds_c(body, p, cfg, seconds)
+
+
+def learned(key: jax.Array, trial, d: int, budget: int, count: int) -> np.ndarray:
+    """The ``count`` fastest distinct controllers of one RevDE run of ``budget`` trials."""
+    strategy = learners.make("revde", d, budget)
+    ask, tell = jax.jit(strategy.ask), jax.jit(strategy.tell)
+    key, init_key = jax.random.split(key)
+    state, tried, speeds = strategy.init(init_key), [], []
+    while int(state.progress.used) < budget:
+        key, sub = jax.random.split(key)
+        x, mask, state = ask(sub, state)
+        x, mask = np.asarray(x), np.asarray(mask)
+        fitness = np.full(len(x), np.nan)
+        fitness[mask] = trial(x[mask])
+        tried.append(x[mask])
+        speeds.append(fitness[mask])
+        state = tell(state, x, fitness)
+    tried, speeds = np.concatenate(tried), np.concatenate(speeds)
+    _, first = np.unique(tried, axis=0, return_index=True)  # selection keeps copies of parents
+    best = first[np.argsort(-np.nan_to_num(speeds[first], nan=-np.inf))]
+    return tried[best[:count]]
 
 
 def run_select(args: argparse.Namespace) -> None:
@@ -68,11 +92,16 @@ def run_select(args: argparse.Namespace) -> None:
         good = cand[rest[: args.good]]
         nudge = 1e-4 * np.asarray(jax.random.normal(k_nudge, good.shape))
         chosen = np.concatenate([cand[: args.random], np.clip(good + nudge, 0, 1)])
-        filler = np.asarray(jax.random.uniform(k_fill, (args.candidates - len(chosen), d)))
+        if args.learned:
+            key, k_learn, k_nudge2 = jax.random.split(key, 3)
+            taught = learned(k_learn, trial, d, args.learn_budget, args.learned)
+            nudge = 1e-4 * np.asarray(jax.random.normal(k_nudge2, taught.shape))
+            chosen = np.concatenate([chosen, np.clip(taught + nudge, 0, 1)])
+        filler = np.asarray(jax.random.uniform(k_fill, (max(args.candidates - len(chosen), 0), d)))
         fast = np.asarray(trial(np.concatenate([chosen, filler])))[: len(chosen)]
         out["robots"][name] = {
             "params": chosen.tolist(),
-            "kind": ["random"] * args.random + ["good"] * args.good,
+            "kind": ["random"] * args.random + ["good"] * args.good + ["learned"] * args.learned,
             "fast": fast.tolist(),
             "search_best": float(np.nanmax(cand_speed)),
             "wall_s": time.time() - t0,
@@ -127,6 +156,18 @@ def run_reference(args: argparse.Namespace) -> None:
             "good_reference_mean": float(np.nanmean(ref[good])),
             "good_fast_mean": float(np.nanmean(fast[good])),
         }
+        taught = np.asarray(r["kind"]) == "learned"
+        if taught.any():
+            rows[name]["learned"] = {
+                "reference": ref[taught].tolist(),
+                "fast": fast[taught].tolist(),
+                "c_fast": fast_c[taught].tolist(),
+                "reference_mean": float(np.nanmean(ref[taught])),
+                "fast_mean": float(np.nanmean(fast[taught])),
+                "c_fast_mean": float(np.nanmean(fast_c[taught])),
+                "rel_diff": float(np.nanmean(fast[taught]) / np.nanmean(ref[taught]) - 1.0),
+                "max_abs_rel_diff": float(np.nanmax(np.abs(fast[taught] / ref[taught] - 1.0))),
+            }
         print(f"{name}: reference {time.time() - t0:.0f} s", flush=True)
     med = float(np.median([abs(r["fast"]["rel_diff"]) for r in rows.values()]))
     result = {
@@ -150,6 +191,17 @@ def run_reference(args: argparse.Namespace) -> None:
             f"| {c['spearman']:.2f} | {r['good_reference_mean']:.2f} / {r['good_fast_mean']:.2f} |"
         )
     print(f"\nmedian |relative difference| fast ({engine}) vs reference: {med:.1%}")
+    taught = {name: r["learned"] for name, r in rows.items() if "learned" in r}
+    if taught:
+        print(
+            f"\nlearned controllers\n| robot | n | reference C (cm/s) | fast, {engine} (cm/s) | "
+            "diff of means | largest |diff| of one controller |\n|---|---|---|---|---|---|"
+        )
+        for name, t in taught.items():
+            print(
+                f"| {name} | {len(t['reference'])} | {t['reference_mean']:.2f} "
+                f"| {t['fast_mean']:.2f} | {t['rel_diff']:+.1%} | {t['max_abs_rel_diff']:.1%} |"
+            )
 
 
 def forwards_per_second(cfg: SimConfig) -> float:
@@ -237,6 +289,8 @@ def main() -> None:
     p.add_argument("--candidates", type=int, default=256)
     p.add_argument("--random", type=int, default=20)
     p.add_argument("--good", type=int, default=5)
+    p.add_argument("--learned", type=int, default=0, help="best controllers of a RevDE run")
+    p.add_argument("--learn-budget", type=int, default=90, help="trials of that RevDE run")
     p.add_argument("--seconds", type=float, default=60.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True)
