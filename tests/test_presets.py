@@ -1,0 +1,43 @@
+"""The two protocol presets load, are complete, and differ exactly where the authors' code did."""
+
+from pathlib import Path
+
+import pytest
+
+from lsevo import config
+
+EXPERIMENTS = Path(__file__).parents[1] / "experiments"
+
+
+@pytest.fixture(scope="module")
+def presets() -> dict[str, config.ExperimentConfig]:
+    return {name: config.load(EXPERIMENTS / f"{name}.toml") for name in ("paper", "paper-code")}
+
+
+def test_presets_name_themselves_in_the_manifest(presets):
+    for name, cfg in presets.items():
+        assert cfg.preset == name and cfg.to_dict()["experiment"]["preset"] == name
+
+
+def test_paper_preset_is_the_defaults(presets):
+    from lsevo import learners
+
+    paper = presets["paper"]
+    for name in paper.learners:
+        default = learners.make(name, 2, paper.budget).config
+        assert (
+            learners.make(name, 2, paper.budget, **paper.learner_overrides[name]).config == default
+        )
+    assert paper.neighbours == "within2" and paper.simulation == {}
+
+
+def test_code_preset_switches_the_codes_behaviours(presets):
+    code = presets["paper-code"].learner_overrides
+    assert code["bo"]["fitness_scale"] == code["nipes"]["fitness_scale"] == 0.01  # m/s
+    assert code["nipes"]["novelty_ratio"] == 0.0 and code["nipes"]["restart_rule"] == "any"
+    assert (code["revde"]["F"], code["revde"]["init_size"], code["revde"]["clip_each"]) == (
+        0.3, 10, True,
+    )  # fmt: skip
+    cfg = presets["paper-code"]
+    assert cfg.neighbours == "exactly2"
+    assert (cfg.sim.joint_range, cfg.sim.torque_limit, cfg.sim.speed_limit) == (1.0, 0.921, 5.24)
