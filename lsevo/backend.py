@@ -4,7 +4,8 @@
 serves both); "c" steps each robot's own model in MuJoCo's C simulator on a thread pool
 (`lsevo.trial.speeds_c`), from set-points computed in JAX. "auto" is MuJoCo C where JAX runs on
 the CPU (5 to 10 times MJX's speed there, docs/performance.md) and MJX-JAX on an accelerator
-(Warp becomes that default once a GPU has measured it faster at the same fidelity).
+or under jax.distributed (Warp becomes the accelerator's default once a GPU has measured it
+faster at the same fidelity).
 
 MuJoCo Warp keeps the contacts of all worlds of a batch in one buffer of `naconmax` and
 `njmax` constraint rows per world; `capacity` sizes both from the model's candidate geom pairs,
@@ -45,12 +46,14 @@ _PAIR_CONTACTS = {
 
 
 def resolve(impl: str) -> str:
-    """The simulator "auto" stands for on this machine; other names are returned checked."""
+    """The simulator "auto" stands for here: MuJoCo C for one process on the CPU, else MJX-JAX
+    (under jax.distributed the engine spreads MJX lanes over every host's devices); other
+    names are returned checked."""
     if impl not in IMPLS:
         raise ValueError(f"unknown simulator impl {impl!r}; choose one of {', '.join(IMPLS)}")
     if impl != "auto":
         return impl
-    return "c" if jax.default_backend() == "cpu" else "jax"
+    return "c" if jax.default_backend() == "cpu" and jax.process_count() == 1 else "jax"
 
 
 def resolved(cfg: SimConfig) -> SimConfig:

@@ -70,6 +70,9 @@ class SimConfig:
     friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)  # MuJoCo's default
     cone: str = "pyramidal"
     joint_range: float = 1.047  # rad (revolve2); the paper's Gazebo code used 1.0
+    # CPG output -> servo target (rad): "scaled" out * joint_range (the text); "code" the
+    # authors' code, 2 * clip(out, 0, 1) - 1, every negative output at -1 rad (paper-details.md)
+    motor_mapping: str = "scaled"
     torque_limit: float = 0.948  # N m (revolve2); paper code 0.921
     speed_limit: float = 6.34  # rad/s servo set-point slew rate (revolve2); paper code 5.24
     kp: float = 5.0
@@ -99,6 +102,10 @@ class SimConfig:
             raise ValueError(
                 f"SimConfig: unroll {self.unroll} must be between 1 and the {self.substeps} "
                 "physics steps of a control period"
+            )
+        if self.motor_mapping not in ("scaled", "code"):
+            raise ValueError(
+                f"SimConfig: motor_mapping must be 'scaled' or 'code', not {self.motor_mapping!r}"
             )
         if self.impl not in IMPLS:
             raise ValueError(

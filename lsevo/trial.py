@@ -51,6 +51,13 @@ def scatter(hinge_index: jax.Array, values: jax.Array, num_actuators: int) -> ja
     return jnp.zeros(num_actuators, values.dtype).at[hinge_index].set(values, mode="drop")
 
 
+def motor_target(out: jax.Array, cfg: SimConfig) -> jax.Array:
+    """Servo target angles (rad) of CPG outputs in [-1, 1] under cfg.motor_mapping."""
+    if cfg.motor_mapping == "code":
+        return 2.0 * jnp.clip(out, 0.0, 1.0) - 1.0
+    return out * cfg.joint_range
+
+
 def period_step(
     mx: mjx.Model,
     data: mjx.Data,
@@ -114,7 +121,7 @@ def rollout(
 
     def period(carry, _):
         data, s, setpoint, finite = carry
-        target = jnp.where(wiring.hinge_mask, cpg.output(s) * cfg.joint_range, 0.0)
+        target = jnp.where(wiring.hinge_mask, motor_target(cpg.output(s), cfg), 0.0)
         data, setpoint = period_step(mx, data, setpoint, target, hinge_index, cfg)
         finite &= is_finite(data)
         return (data, cpg.rk4_step(m, s, cfg.control_period), setpoint, finite), None
@@ -177,7 +184,7 @@ def setpoints(net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array)
         setpoint = _slew(setpoint, target, max_delta)
         return setpoint, setpoint
 
-    per_step = jnp.repeat(targets * cfg.joint_range, cfg.substeps, axis=0)
+    per_step = jnp.repeat(motor_target(targets, cfg), cfg.substeps, axis=0)
     return jax.lax.scan(physics, jnp.zeros(net.num_hinges, params.dtype), per_step)[1]
 
 

@@ -151,3 +151,57 @@ def test_threads_is_an_engine_setting_outside_the_experiment(tmp_path):
     path.write_text(TICKS + "[engine]\nthreads = 0\n")
     with pytest.raises(config.ConfigError, match="engine.threads must be a positive integer"):
         config.load(path)
+
+
+def test_the_codes_motor_mapping_saturates_negative_outputs():
+    from lsevo.trial import motor_target
+
+    out = np.array([-0.8, -0.1, 0.0, 0.25, 1.0], np.float32)
+    np.testing.assert_allclose(motor_target(out, C), out * C.joint_range, rtol=1e-6)
+    code = C.replace(motor_mapping="code")
+    np.testing.assert_allclose(motor_target(out, code), [-1.0, -1.0, -1.0, -0.5, 1.0])
+    net = cpg.network(robots.load("gecko"))
+    params = np.asarray(jax.random.uniform(jax.random.key(7), (2, net.num_params)))
+    u = batch_setpoints(net, code, num_periods(1.0, code), params)
+    assert u.min() >= -1.0 - 1e-6 and u.max() <= 1.0 + 1e-6
+    assert not np.allclose(u, batch_setpoints(net, C, num_periods(1.0, C), params))
+    with pytest.raises(ValueError, match="motor_mapping"):
+        SimConfig(motor_mapping="tanh")
+
+
+def test_a_c_run_resumed_after_sigkill_equals_an_uninterrupted_one(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import pandas as pd
+
+    from lsevo import experiment
+
+    path = tmp_path / "c.toml"
+    path.write_text(TICKS.replace("budget = 40", "budget = 300").replace("0.5", "1.0"))
+
+    def run(out):
+        cmd = [sys.executable, "-m", "lsevo.cli", "run", str(path), "--out", str(out)]
+        return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def rows(out):
+        frame = pd.read_parquet(out / "evaluations")
+        frame["params"] = frame["params"].map(tuple)
+        keys = ["learner", "robot", "repetition", "evaluation"]
+        return frame.sort_values(keys).reset_index(drop=True)
+
+    whole = run(tmp_path / "whole")
+    assert whole.wait(timeout=600) == 0, whole.stderr.read()
+    killed = run(tmp_path / "killed")
+    deadline = time.time() + 600
+    while not (tmp_path / "killed" / experiment.CHECKPOINT).exists():
+        assert killed.poll() is None and time.time() < deadline
+        time.sleep(0.02)
+    killed.send_signal(signal.SIGKILL)
+    killed.wait()
+    assert 0 < len(pd.read_parquet(tmp_path / "killed" / "evaluations")) < 2 * 2 * 2 * 300
+    resumed = run(tmp_path / "killed")
+    assert resumed.wait(timeout=600) == 0, resumed.stderr.read()
+    pd.testing.assert_frame_equal(rows(tmp_path / "killed"), rows(tmp_path / "whole"))

@@ -26,6 +26,8 @@ repetitions = 1
 budget = 120
 trial_seconds = 0.25
 seed = 3
+[simulation]
+impl = "jax"  # the MJX engine: lanes, sharding, jax.distributed (MuJoCo C: test_c_engine.py)
 """
 
 
@@ -282,8 +284,8 @@ def test_engine_settings_reach_the_config():
 
 def test_max_waste_decides_the_padded_batches():
     cfg = config.from_dict({"experiment": dict(MINIMAL, robots=["spider", "gecko", "snake"])})
-    alone = Engine(dataclasses.replace(cfg, max_waste=0.0))
-    union = Engine(dataclasses.replace(cfg, max_waste=float("inf")))
+    alone = Engine(dataclasses.replace(cfg, max_waste=0.0), impl="jax")
+    union = Engine(dataclasses.replace(cfg, max_waste=float("inf")), impl="jax")
     assert [s.robots for s in alone.sims] == [("spider",), ("gecko",), ("snake",)]
     assert [s.robots for s in union.sims] == [("spider", "gecko", "snake")]
 
