@@ -2,26 +2,37 @@
 
     DIR/manifest.json              config, package versions, device, git commit
     DIR/evaluations/tick-*.parquet one part per tick: every evaluation of that tick
-    DIR/checkpoint.json            the last completed tick and the parts it covers
+    DIR/checkpoint.json            the last completed tick, the parts it covers, their rows
     DIR/state-<tick>.npz           the learner states after that tick
+    DIR/.lock                      held (flock) by the one process writing DIR; names it
 
 Every file is written atomically (temporary file, then rename) and checkpoint.json is written
 last, so it is the commit point: on resume, parts newer than the checkpoint (from a tick that
 was in flight when the process died) are deleted and their tick is run again with the same
-keys, giving results identical to an uninterrupted run. Ctrl-C stops after the current tick.
+keys, giving results identical to an uninterrupted run. Before resuming, every part the
+checkpoint counts is read back and its rows counted: if one is missing or damaged (or the
+checkpoint or state is), the damaged files are set aside as ``_damaged-*`` (which readers skip)
+and the run starts again from tick 0, recomputing what was lost (only the last state is kept,
+and the results are deterministic), so that a rerun repairs the directory. Ctrl-C stops after
+the current tick. A second process on the same DIR is refused while the first one runs; the
+operating system releases the lock when a process ends, SIGKILL included.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import io
 import json
+import os
 import platform
 import signal
+import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -35,6 +46,8 @@ from lsevo.config import ExperimentConfig, sim_config
 from lsevo.engine import Engine, PhaseClock, any_process, is_key, to_host
 
 CHECKPOINT = "checkpoint.json"
+LOCK = ".lock"
+DAMAGED = "_damaged-"  # prefix of files set aside (results.parts skips names starting "_")
 
 
 class ExperimentError(ValueError):
@@ -64,18 +77,34 @@ class Summary:
     tick_log: tuple[TickStat, ...] = ()  # the ticks this call ran
 
 
-def _git_commit() -> str | None:
+def _git(directory: Path, *args: str) -> str | None:
+    """The output of `git args` run in `directory`, or None where git fails there."""
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).parent,
+            ["git", "-c", f"safe.directory={directory}", *args],
+            cwd=directory,
             capture_output=True,
             text=True,
             timeout=5,
         )
-    except OSError:
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
         return None
     return out.stdout.strip() or None
+
+
+def _git_commit(package: Path = Path(__file__).parent, start: Path | None = None) -> str | None:
+    """The commit of the lsevo source that runs: of the package's own folder (an editable
+    install or a clone), else of the clone of lsevo the run was started in (`start`, default
+    the working directory; a `pip install .` copies the package out of it)."""
+    found = _git(package, "rev-parse", "HEAD")
+    if found:
+        return found
+    top = _git(Path.cwd() if start is None else start, "rev-parse", "--show-toplevel")
+    if top and (Path(top) / "lsevo" / "experiment.py").is_file():
+        return _git(Path(top), "rev-parse", "HEAD")
+    return None
 
 
 def _versions() -> dict[str, str]:
@@ -123,8 +152,11 @@ def open_directory(
     Processes that start on one DIR together (shards) may all write the manifest: it is
     written atomically, each one the same config."""
     path = out / results.MANIFEST
+    if out.exists() and not out.is_dir():
+        raise ExperimentError(f"{out} is a file, not a results directory; use another --out")
     if not path.exists():
-        others = [p for p in out.iterdir() if p.name != path.name] if out.exists() else []
+        names = [p.name for p in out.iterdir()] if out.exists() else []
+        others = [name for name in names if name not in (path.name, LOCK)]
         if not others:
             write(out, manifest(cfg))
             return
@@ -136,7 +168,9 @@ def open_directory(
         if not isinstance(then, dict | None):
             raise ValueError(f"'physics' is {then!r}, not a table")
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
-        raise ExperimentError(f"{path} is unreadable: {e}") from e
+        raise ExperimentError(
+            f"{path} is unreadable ({e}); restore it from a backup or use another --out"
+        ) from e
     new = json.loads(json.dumps(cfg.to_dict()))
     if old != new:
         diff = sorted(
@@ -160,9 +194,34 @@ def open_directory(
         )
 
 
-def _save_state(out: Path, tick: int, states: list[Any], parts: list[str]) -> None:
+@contextlib.contextmanager
+def locked(out: Path) -> Iterator[None]:
+    """Hold DIR/.lock while writing DIR; ExperimentError naming the holder if another process
+    holds it. The lock is an flock, which the system drops when its process ends (SIGKILL too)."""
+    if out.exists() and not out.is_dir():
+        raise ExperimentError(f"{out} is a file, not a results directory; use another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 1000, 0).decode(errors="replace").strip() or "another process"
+            raise ExperimentError(
+                f"{out} is in use by {holder}; wait for it to end or stop it, or use another --out"
+            ) from None
+        since = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since {since}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the flock
+
+
+def _save_state(out: Path, tick: int, states: list[Any], parts: dict[str, int]) -> None:
     """Checkpoint: the learner states after `tick` (from every process), then the commit
-    point; written by the first process only."""
+    point (with each part's row count); written by the first process only."""
     leaves = jax.tree.leaves(to_host(states))
     if jax.process_index() != 0:
         return
@@ -171,29 +230,101 @@ def _save_state(out: Path, tick: int, states: list[Any], parts: list[str]) -> No
     np.savez(buffer, **arrays)
     name = f"state-{tick:06d}.npz"
     results.atomic_write(out / name, lambda f: f.write(buffer.getvalue()))
-    results.write_json(out / CHECKPOINT, {"tick": tick, "state": name, "parts": parts})
+    check = {"tick": tick, "state": name, "parts": list(parts), "rows": parts}
+    results.write_json(out / CHECKPOINT, check)
     for old in out.glob("state-*.npz"):
         if old.name != name:
             old.unlink()
 
 
-def _restore(out: Path, template: list[Any], tidy: bool) -> tuple[int, list[Any], list[str]]:
-    """(next tick, states, parts) from the checkpoint; (0, template, []) when there is none.
-    With `tidy`, parts the checkpoint does not cover (a tick in flight at a crash) are deleted."""
+class Damage(ValueError):
+    """A damaged file of a results directory: `path`, and the message, which names it."""
+
+    def __init__(self, path: Path, message: str) -> None:
+        super().__init__(message)
+        self.path = path
+
+
+def _read_checkpoint(out: Path) -> tuple[dict[str, Any], list[np.ndarray]]:
+    """checkpoint.json and its state's arrays; Damage saying what is wrong with them."""
     path = out / CHECKPOINT
-    if not path.exists():
-        for part in results.parts(out) if tidy else ():  # a first tick never checkpointed
-            part.unlink()
-        return 0, template, []
     try:
         check = json.loads(path.read_text())
-        with np.load(out / check["state"]) as saved:
+        names, rows = check["parts"], check.get("rows")  # no rows before 2026-12-18
+        if not (isinstance(check["tick"], int) and isinstance(check["state"], str)):
+            raise ValueError("'tick' or 'state' is of the wrong type")
+        if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+            raise ValueError("'parts' is not a list of names")
+        if rows is not None and not (isinstance(rows, dict) and set(rows) == set(names)):
+            raise ValueError("'rows' does not count the parts")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise Damage(path, f"{path}: unreadable checkpoint ({e})") from e
+    state = out / Path(check["state"]).name
+    try:
+        with np.load(state) as saved:
             arrays = [saved[f"leaf{i}"] for i in range(len(saved.files))]
-    except (OSError, ValueError, KeyError) as e:
-        raise ExperimentError(f"{path}: damaged checkpoint ({e}); start a new --out") from e
+    except (OSError, ValueError, KeyError, EOFError) as e:
+        raise Damage(state, f"{state}: unreadable learner state ({e})") from e
+    return check, arrays
+
+
+def verify(
+    out: Path, check: dict[str, Any], section: dict[str, Any]
+) -> tuple[dict[str, int], list[Damage]]:
+    """The rows of each part checkpoint `check` counts, and what is wrong with them (each part
+    must be readable, fit the experiment `section` and hold the rows the checkpoint counts)."""
+    rows, found = {}, []
+    for name in check["parts"]:
+        path = out / results.EVALUATIONS / name
+        try:
+            rows[name] = len(results.read_part(path, section))
+        except results.ResultsError as e:
+            found.append(Damage(path, str(e)))
+            continue
+        expected = (check.get("rows") or {}).get(name, rows[name])
+        if rows[name] != expected:
+            message = f"{path}: holds {rows[name]} rows, the checkpoint counts {expected}"
+            found.append(Damage(path, message))
+    return rows, found
+
+
+def _set_aside(problems: list[Damage]) -> None:
+    """Rename each damaged file to _damaged-NAME beside it: kept, but no longer read."""
+    for path in {problem.path for problem in problems}:
+        if path.is_file():
+            os.replace(path, path.with_name(DAMAGED + path.name))
+
+
+def _restore(
+    out: Path, template: list[Any], tidy: bool, section: dict[str, Any]
+) -> tuple[int, list[Any], dict[str, int]]:
+    """(next tick, states, {part: rows}) from the checkpoint; (0, template, {}) when there is
+    none. The parts it counts are verified: a damaged directory starts again from tick 0 (the
+    damaged files set aside when `tidy`; module docstring). With `tidy`, parts the checkpoint
+    does not cover (a tick in flight at a crash) are deleted."""
+    if not (out / CHECKPOINT).exists():
+        for part in results.parts(out) if tidy else ():  # a first tick never checkpointed
+            part.unlink()
+        return 0, template, {}
     leaves, treedef = jax.tree.flatten(template)
-    if len(arrays) != len(leaves):
-        raise ExperimentError(f"{path}: checkpoint does not fit this experiment's learners")
+    try:
+        check, arrays = _read_checkpoint(out)
+        rows, problems = verify(out, check, section)
+        if len(arrays) != len(leaves):
+            state = out / Path(check["state"]).name
+            problems.append(Damage(state, f"{state}: does not fit this experiment's learners"))
+    except Damage as e:
+        problems = [e]
+    if problems:
+        if tidy:
+            _set_aside(problems)
+            print(
+                f"{out}: damaged:\n  " + "\n  ".join(map(str, problems)) + f"\n{out}: the "
+                f"damaged files are set aside as {DAMAGED}*; recomputing from tick 0 (only the "
+                "last state is kept; the same keys give the same results)",
+                file=sys.stderr,
+            )
+        return 0, template, {}
     restored = [
         jax.random.wrap_key_data(a, impl=jax.random.key_impl(t))
         if is_key(t)
@@ -204,7 +335,7 @@ def _restore(out: Path, template: list[Any], tidy: bool) -> tuple[int, list[Any]
     for part in results.parts(out) if tidy else ():
         if part.name not in keep:
             part.unlink()
-    return check["tick"] + 1, jax.tree.unflatten(treedef, restored), list(check["parts"])
+    return check["tick"] + 1, jax.tree.unflatten(treedef, restored), rows
 
 
 class _Stop:
@@ -246,20 +377,35 @@ def run(
     (waiting for each, so the run is a little slower) into its TickStat.
 
     Under jax.distributed every process calls this with the same arguments (`out` on a shared
-    file system); the first process writes the directory, all of them compute.
+    file system); the first process locks and writes the directory, all of them compute.
     """
-    out, first = Path(out), jax.process_index() == 0
+    out = Path(out)
+    with locked(out) if jax.process_index() == 0 else contextlib.nullcontext():
+        return _run(cfg, out, show_progress, profile)
+
+
+def _run(cfg: ExperimentConfig, out: Path, show_progress: bool, profile: bool) -> Summary:
+    """`run` once the directory is this process's to write (or, on other processes, to read)."""
+    first = jax.process_index() == 0
     show_progress &= first
     if first:
         open_directory(cfg, out)
     engine = Engine(cfg)
-    tick, states, parts = _restore(out, engine.init(), tidy=first)
+    section = results.experiment({"config": cfg.to_dict()})
+    tick, states, parts = _restore(out, engine.init(), tidy=first, section=section)
     states = engine.place(states)
     done = engine.evaluations(states)
     stop = _Stop()
     previous = signal.signal(signal.SIGINT, stop)
     t0, evals, lanes_used, saved, log = time.perf_counter(), 0, 0, tick - 1, []
     finished = engine.finished(states)  # every process computes it: a collective
+    if show_progress and finished < len(engine.runs):
+        print(
+            f"{out}: tick {tick}: compiling the batched rollouts and running the first tick "
+            "(a minute or more on a CPU; a new batch shape compiles again later)",
+            file=sys.stderr,
+            flush=True,
+        )
     try:
         while finished < len(engine.runs) and tick < engine.max_ticks:
             started, phases = time.perf_counter(), {} if profile else None
@@ -269,7 +415,7 @@ def run(
                 name = f"tick-{tick:06d}.parquet"
                 if first:
                     results.write_evaluations(out, rows, name)
-                parts.append(name)
+                parts[name] = len(rows)
             evals, lanes_used = evals + len(rows), lanes_used + sum(lanes)
             if (tick + 1) % cfg.checkpoint_every == 0 or stop.agreed():
                 _save_state(out, tick, states, parts)

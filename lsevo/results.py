@@ -180,10 +180,13 @@ def parts(directory: Path) -> list[Path]:
     )
 
 
-def _read_part(path: Path, section: dict) -> pd.DataFrame:
-    """One part, its columns and its rows' learners, robots and repetitions checked."""
+def read_part(path: Path, section: dict) -> pd.DataFrame:
+    """One part, its columns and its rows' learners, robots and repetitions checked against
+    the manifest's config.experiment `section`; ResultsError naming the file."""
     try:
         frame = pd.read_parquet(path)
+    except FileNotFoundError as e:
+        raise ResultsError(f"{path}: missing") from e
     except (OSError, ValueError, pa.ArrowException) as e:
         raise ResultsError(f"{path}: not a readable Parquet file ({e})") from e
     try:
@@ -294,7 +297,7 @@ def load(directories: str | Path | Iterable[str | Path]) -> tuple[pd.DataFrame, 
         if not files:
             raise ResultsError(f"{path / EVALUATIONS}: no evaluations (no {SUFFIX} files)")
         section = experiment(manifest)
-        frames += [_read_part(file, section).assign(file=str(file)) for file in files]
+        frames += [read_part(file, section).assign(file=str(file)) for file in files]
     frames = [frame for frame in frames if len(frame)]
     if not frames:
         raise ResultsError(f"no evaluations: every part in {[str(p) for p in paths]} is empty")
