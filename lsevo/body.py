@@ -23,6 +23,10 @@ child on face "front" keeps its parent's heading, on a brick's "left"/"right" it
 roll is the sum of the rotations from the core to it (itself included), mod 360. A brick of
 roll 180 is upside down, so its left and right swap (left turns -90); a brick of roll 90 or
 270 has its left/right faces pointing up/down, so a child there is not planar (an error).
+
+Depth: a module's depth is its path's length; a body may be at most MAX_DEPTH modules deep
+(parse, from_dict and validate refuse a deeper one before any other work; walks and the
+layout are iterative, so no Python recursion limit is reached below it).
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ FACES: dict[str, tuple[str, ...]] = {
     "hinge": ("front",),
 }
 Path = tuple[str, ...]
+MAX_DEPTH = 100  # modules from the core to the farthest one; the paper's bodies are under 15
 
 _LETTERS = {"core": "core", "brick": "B", "hinge": "H"}
 _KINDS = {letter: kind for kind, letter in _LETTERS.items()}
@@ -71,6 +76,12 @@ class BodyError(ValueError):
             shown = f"{message} (at {path_name(path)}, column {column}):\n    {text}\n"
             shown += " " * (column + 3) + "^"
         super().__init__(shown)
+
+    def line(self) -> str:
+        """The message, its path and column on one line (str() adds the text and a caret)."""
+        where = path_name(self.path) if len(self.path) <= 8 else f"a module {len(self.path)} deep"
+        column = "" if self.column is None else f", column {self.column}"
+        return f"{self.message} (at {where}{column})"
 
     def located(self, text: str, column: int) -> BodyError:
         """The same error pointing at `column` of `text`."""
@@ -130,6 +141,8 @@ class _Parser:
         """module := letter rot? children?, the children in the kind's own brackets."""
         self.peek()
         start = self.pos
+        if len(path) > MAX_DEPTH:
+            raise self.fail(_too_deep(), (), start)
         self.columns.setdefault(path, start + 1)
         letter = self.word("a module (core, H or B)", path)
         if letter not in _KINDS:
@@ -216,11 +229,19 @@ def format(body: Module) -> str:
 # --- tree walks and checks ----------------------------------------------------------------
 
 
+def _too_deep() -> str:
+    """The message for a body deeper than MAX_DEPTH."""
+    return f"the body is nested more than {MAX_DEPTH} modules deep (lsevo's limit)"
+
+
 def walk(body: Module) -> list[tuple[Path, Module]]:
     """Every module with its path: depth-first pre-order, core first, children as written."""
-    found = [((), body)]
-    for face, child in body.children:
-        found += [((face, *path), module) for path, module in walk(child)]
+    found, stack = [], [((), body)]
+    while stack:
+        path, module = stack.pop()
+        found.append((path, module))
+        children = module.children if isinstance(module, Module) else ()
+        stack += [((*path, face), child) for face, child in reversed(children)]
     return found
 
 
@@ -257,34 +278,37 @@ def _check_module(module: Module, path: Path) -> None:
         seen.add(face)
 
 
-def _place(
-    module: Module, path: Path, heading: int, roll: int, cells: dict[Path, tuple[int, int]]
-) -> None:
-    """Add the cells of `module`'s descendants (see the module docstring for the rule)."""
-    x, y = cells[path]
-    for face, child in module.children:
-        child_path = (*path, face)
-        turn = _TURN[face]
-        if module.kind == "brick" and face != "front":
-            if roll in (90, 270):
-                raise BodyError(f"not planar: the brick's {face} face points up/down", child_path)
-            turn = -turn if roll == 180 else turn
-        child_heading = (heading + turn) % 360
-        dx, dy = _STEP[child_heading]
-        cell = (x + dx, y + dy)
-        for other, taken in cells.items():
-            if taken == cell:
-                raise BodyError(f"shares cell {cell} with {path_name(other)}", child_path)
-        cells[child_path] = cell
-        _place(child, child_path, child_heading, (roll + child.rotation) % 360, cells)
+def _heading(parent: Module, face: str, heading: int, roll: int, path: Path) -> int:
+    """The heading of the child on `face` of `parent` (heading, roll), docstring's rule."""
+    turn = _TURN[face]
+    if parent.kind == "brick" and face != "front":
+        if roll in (90, 270):
+            raise BodyError(f"not planar: the brick's {face} face points up/down", path)
+        turn = -turn if roll == 180 else turn
+    return (heading + turn) % 360
 
 
 def layout(body: Module) -> dict[Path, tuple[int, int]]:
     """Grid cell of every module, in walk() order; BodyError if the body is invalid."""
-    for path, module in walk(body):
+    modules = walk(body)
+    for path, module in modules:
+        if len(path) > MAX_DEPTH:
+            raise BodyError(_too_deep())
         _check_module(module, path)
-    cells = {(): (0, 0)}
-    _place(body, (), 0, 0, cells)
+    by_path = dict(modules)
+    cells: dict[Path, tuple[int, int]] = {(): (0, 0)}
+    owner = {(0, 0): ()}
+    turns: dict[Path, tuple[int, int]] = {(): (0, 0)}  # path -> (heading, roll)
+    for path, module in modules[1:]:  # pre-order: a parent is placed before its children
+        parent, face = path[:-1], path[-1]
+        heading, roll = turns[parent]
+        heading = _heading(by_path[parent], face, heading, roll, path)
+        dx, dy = _STEP[heading]
+        cell = (cells[parent][0] + dx, cells[parent][1] + dy)
+        if cell in owner:
+            raise BodyError(f"shares cell {cell} with {path_name(owner[cell])}", path)
+        cells[path], owner[cell] = cell, path
+        turns[path] = (heading, (roll + module.rotation) % 360)
     return cells
 
 
@@ -306,10 +330,16 @@ def to_dict(body: Module) -> dict:
 
 
 def _from_dict(data: object, path: Path) -> Module:
+    """The module tree of a JSON tree at `path`; BodyError naming what is malformed."""
+    if len(path) > MAX_DEPTH:
+        raise BodyError(_too_deep())
     if not isinstance(data, dict) or "kind" not in data or not set(data) <= _TREE_KEYS:
         raise BodyError(f"expected an object with 'kind', 'rotation', 'children': {data!r}", path)
     children = []
-    for slot in data.get("children", []):
+    slots = data.get("children", [])
+    if not isinstance(slots, list):
+        raise BodyError(f"'children' must be a list, got {slots!r}", path)
+    for slot in slots:
         if not isinstance(slot, dict) or set(slot) != {"face", "module"}:
             raise BodyError(f"expected a child {{'face', 'module'}}: {slot!r}", path)
         face = slot["face"]
@@ -336,10 +366,18 @@ class RobotFile:
 def read(source: str | os.PathLike | Traversable) -> RobotFile:
     """Read a robot file: {"name", "suite", "notation" (optional, checked), "body": tree}."""
     file = FilePath(source) if isinstance(source, str | os.PathLike) else source
-    data = json.loads(file.read_text(encoding="utf-8"))
+    try:
+        data = json.loads(file.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise BodyError(f"{file}: not valid JSON (nested too deeply)") from None
+    except ValueError as e:  # JSONDecodeError, UnicodeDecodeError
+        raise BodyError(f"{file}: not valid JSON ({e})") from None
     if not isinstance(data, dict) or not {"name", "body"} <= set(data):
         raise BodyError(f"{file}: a robot file needs 'name' and 'body'")
-    body = from_dict(data["body"])
+    try:
+        body = from_dict(data["body"])
+    except BodyError as e:
+        raise BodyError(f"{file}: {e.message}", e.path) from None
     notation = data.get("notation", format(body))
     if notation != format(body):
         raise BodyError(f"{file}: 'notation' {notation!r} does not match 'body'")

@@ -1,17 +1,23 @@
 """The `lsevo` command line: the robot suite, one body's facts, and trials of controllers.
 
-Output is meant for scripts as much as people: `--json` prints one JSON document on stdout.
-User mistakes (an unknown robot, a malformed body, a bad parameter file) print a one-line
-error on stderr and exit with status 2, without a traceback.
+Output is meant for scripts as much as people: `--json` prints one JSON document on stdout;
+progress and errors go to stderr. Exit statuses (`EXIT`): 0 done; 2 a mistake in the command
+or its inputs (an unknown robot, a malformed body, a bad parameter file or config, a results
+directory another run is writing), refused before anything is written; 3 a storage fault (a
+read-only file system, a full disk), what was already written kept consistent; 130 stopped
+by Ctrl-C, rerun the same command to resume. Each error is one line on stderr, no traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
+import warnings
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -20,9 +26,66 @@ from lsevo import body as bodies
 from lsevo import cpg, robots
 from lsevo.traits import traits
 
+EXIT_USAGE, EXIT_STORAGE, EXIT_INTERRUPTED = 2, 3, 130
+EXIT = {
+    0: "done",
+    EXIT_USAGE: "a mistake in the command or its inputs, or a results directory in use; "
+    "nothing written",
+    EXIT_STORAGE: "a storage fault (read-only, full disk); what was written is kept consistent",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C); rerun the same command to resume",
+}
+
 
 class UsageError(Exception):
     """A mistake in what the user asked for; reported without a traceback."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose mistakes are a UsageError (one line, status 2), not an exit."""
+
+    def error(self, message: str):
+        raise UsageError(f"{message} (see {self.prog} --help)")
+
+
+def seconds(text: str) -> float:
+    """An argparse type: a positive, finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive, finite number of seconds")
+    return value
+
+
+def count(text: str) -> int:
+    """An argparse type: a positive integer."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
+    return value
+
+
+def natural(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must not be negative")
+    return value
+
+
+def version() -> str:
+    """The installed lsevo's version ("unknown" when run from an uninstalled source tree)."""
+    try:
+        return metadata.version("lsevo")
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def describe(name: str, body: bodies.Module, rule: cpg.Rule = "within2") -> dict:
@@ -74,25 +137,32 @@ def cmd_show(args: argparse.Namespace) -> None:
 def _resolve(spec: str) -> tuple[str, bodies.Module]:
     try:
         return robots.resolve(spec)
-    except (bodies.BodyError, LookupError, OSError, ValueError) as e:
-        raise UsageError(e.args[0] if e.args else str(e)) from e
+    except bodies.BodyError as e:
+        raise UsageError(e.line()) from e
+    except (LookupError, OSError, ValueError) as e:
+        raise UsageError(str(e.args[0]) if e.args else str(e)) from e
 
 
 def load_params(path: str, num_params: int) -> np.ndarray:
     """Controllers from a file: JSON (a list of vectors, or {"params": [...]}), .npy or text."""
     file = Path(path)
     try:
-        if file.suffix == ".json":
-            data = json.loads(file.read_text())
-            data = data["params"] if isinstance(data, dict) else data
-        elif file.suffix == ".npy":
-            data = np.load(file)
-        else:
-            data = np.loadtxt(file, ndmin=2)
-        params = np.atleast_2d(np.asarray(data, dtype=np.float64))
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise UsageError(f"cannot read parameters from {path}: {e}") from e
-    if params.ndim != 2 or params.shape[1] != num_params or len(params) == 0:
+        with warnings.catch_warnings():  # numpy warns of an empty text file: an error below
+            warnings.simplefilter("ignore")
+            if file.suffix == ".json":
+                data = json.loads(file.read_text())
+                data = data["params"] if isinstance(data, dict) else data
+            elif file.suffix == ".npy":
+                data = np.load(file)
+            else:
+                data = np.loadtxt(file, ndmin=2)
+            params = np.atleast_2d(np.asarray(data, dtype=np.float64))
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
+        reason = f"no 'params' key {e}" if isinstance(e, KeyError) else str(e).splitlines()[0]
+        raise UsageError(f"cannot read parameters from {path}: {reason}") from e
+    if params.size == 0:
+        raise UsageError(f"{path}: holds no parameters (expected rows of {num_params})")
+    if params.ndim != 2 or params.shape[1] != num_params:
         raise UsageError(
             f"{path}: expected rows of {num_params} parameters for this body, got shape "
             f"{params.shape}"
@@ -134,12 +204,16 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
         raise UsageError(str(e)) from e
     if args.params:
         params = load_params(args.params, net.num_params)
-    elif args.random < 1:
-        raise UsageError("--random needs a positive number of controllers")
     else:
         params = np.asarray(
             jax.random.uniform(jax.random.key(args.seed), (args.random, net.num_params))
         )
+    print(
+        f"{name}: compiling the MJX trial and running {len(params)} controllers for "
+        f"{args.seconds:g} s (compiling takes 15 to 40 s on a CPU) ...",
+        file=sys.stderr,
+        flush=True,
+    )
     t0 = time.perf_counter()
     speeds = np.asarray(make_trial(body, cfg, args.seconds, args.neighbours)(params))
     wall = time.perf_counter() - t0
@@ -185,7 +259,7 @@ def start_distributed(args: argparse.Namespace) -> None:
         raise UsageError(f"--distributed: cannot join the job: {e}") from e
 
 
-def cmd_run(args: argparse.Namespace) -> None:
+def cmd_run(args: argparse.Namespace) -> int:
     from lsevo import config, experiment
 
     if args.distributed:
@@ -197,14 +271,16 @@ def cmd_run(args: argparse.Namespace) -> None:
         raise UsageError(str(e)) from e
     import jax
 
+    status = EXIT_INTERRUPTED if done.interrupted else 0
     if jax.process_index() != 0:
-        return
+        return status
     state = "interrupted; rerun the same command to resume" if done.interrupted else "done"
     print(
         f"{args.out}: {state}: {done.finished_runs}/{done.total_runs} runs finished, "
         f"{done.evaluations} evaluations, {done.ticks} ticks, {done.wall_s:.1f} s, "
         f"lane utilisation {done.lane_utilisation:.0%}"
     )
+    return status
 
 
 def cmd_report(args: argparse.Namespace) -> None:
@@ -217,7 +293,7 @@ def cmd_report(args: argparse.Namespace) -> None:
         frame, manifest = results.load(args.dirs)
         axes = [name.strip() for name in args.traits.split(",")]
         written = report.write(frame, manifest, out, axes, args.dirs)
-    except (ValueError, OSError) as e:  # results.ResultsError is a ValueError
+    except ValueError as e:  # results.ResultsError is a ValueError; OSError: EXIT_STORAGE
         raise UsageError(str(e)) from e
     print("\n".join(map(str, written)))
 
@@ -251,7 +327,7 @@ def cmd_render(args: argparse.Namespace) -> None:
     name, body = _resolve(args.robot)
     out = Path(args.out or Path(args.dir) / "render" / f"{name}-{best.learner}.gif")
     out.parent.mkdir(parents=True, exist_ok=True)
-    seconds = args.seconds or cfg.trial_seconds
+    seconds = cfg.trial_seconds if args.seconds is None else args.seconds
     try:
         path, speed = render.gait_video(
             body, np.asarray(best.params), out, seconds, cfg.sim, rule=cfg.neighbours
@@ -292,6 +368,10 @@ def cmd_suite_select(args: argparse.Namespace) -> None:
 
     fixed = [_resolve(spec) for spec in args.fixed]
     seen = {bodies.format(body) for _, body in fixed}
+    if len(seen) < len(fixed):
+        raise UsageError(f"--with names one body twice: {args.fixed}")
+    if args.n < len(fixed):
+        raise UsageError(f"--n {args.n} is fewer than the {len(fixed)} --with bodies, which count")
     candidates = []
     population = read_population(args.population)
     for label, body in population:
@@ -301,10 +381,11 @@ def cmd_suite_select(args: argparse.Namespace) -> None:
     every = fixed + candidates
     points = suite.trait_points([body for _, body in every])
     scaled = suite.normalise(points)
-    try:
-        chosen = suite.select(scaled, args.n, range(len(fixed)))
+    try:  # the --with bodies count toward N
+        more = args.n - len(fixed)
+        chosen = suite.select(scaled, more, range(len(fixed))) if more else list(range(len(fixed)))
     except ValueError as e:
-        raise UsageError(f"{e.args[0]} (duplicates and --with bodies do not count)") from e
+        raise UsageError(f"{e.args[0]} (a duplicate counts once)") from e
     distances = np.linalg.norm(scaled[:, None] - scaled[None], axis=-1)
     rows = [
         {
@@ -323,8 +404,10 @@ def cmd_suite_select(args: argparse.Namespace) -> None:
         "selected": rows,
     }
     if args.out:
-        lines = [f"{row['body']}  # {row['label']}" for row in rows]
-        Path(args.out).write_text("\n".join(lines) + "\n")
+        from lsevo.results import atomic_write
+
+        text = "".join(f"{row['body']}  # {row['label']}\n" for row in rows)
+        atomic_write(Path(args.out), lambda file: file.write(text.encode()))
     if args.json:
         print(json.dumps(result, indent=1))
         return
@@ -341,7 +424,14 @@ def cmd_suite_select(args: argparse.Namespace) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="lsevo", description="Lifetime learning for modular robots.")
+    """The `lsevo` argument parser; its mistakes raise UsageError."""
+    statuses = "; ".join(f"{code} {meaning}" for code, meaning in EXIT.items())
+    p = _Parser(
+        prog="lsevo",
+        description="Lifetime learning for modular robots.",
+        epilog=f"exit statuses: {statuses}.",
+    )
+    p.add_argument("--version", action="version", version=f"lsevo {version()}")
     sub = p.add_subparsers(dest="command", required=True)
     neighbours = argparse.ArgumentParser(add_help=False)
     neighbours.add_argument(
@@ -361,13 +451,20 @@ def parser() -> argparse.ArgumentParser:
     e = sub.add_parser("evaluate", parents=[neighbours], help="run trials of CPG controllers")
     e.add_argument("body", help="suite name, compact-notation string or robot file")
     src = e.add_mutually_exclusive_group(required=True)
-    src.add_argument("--random", type=int, metavar="N", help="N uniform random controllers")
+    src.add_argument("--random", type=count, metavar="N", help="N uniform random controllers")
     src.add_argument("--params", metavar="FILE", help="controllers in [0,1]^d: .json, .npy or text")
-    e.add_argument("--seconds", type=float, default=60.0)
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seconds", type=seconds, default=60.0, help="trial length (default 60)")
+    e.add_argument("--seed", type=natural, default=0, help="for --random (default 0)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate)
-    run = sub.add_parser("run", help="start or resume an experiment (TOML config)")
+    run = sub.add_parser(
+        "run",
+        help="start or resume an experiment (TOML config)",
+        description="Start or resume an experiment in a results directory; one process at a "
+        "time may write it. Ctrl-C stops after the current tick (exit status 130); rerunning "
+        "the same command resumes, repairing a damaged directory by recomputing what was lost.",
+        epilog=f"exit statuses: {statuses}.",
+    )
     run.add_argument("config", help="experiment TOML, e.g. experiments/quick.toml")
     run.add_argument("--out", required=True, metavar="DIR", help="results directory")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -376,16 +473,16 @@ def parser() -> argparse.ArgumentParser:
         "--distributed", action="store_true", help="one process per host, jax.distributed"
     )
     dist.add_argument("--coordinator", metavar="HOST:PORT", help="process 0's address")
-    dist.add_argument("--num-processes", type=int, metavar="N")
-    dist.add_argument("--process-id", type=int, metavar="I")
+    dist.add_argument("--num-processes", type=count, metavar="N")
+    dist.add_argument("--process-id", type=natural, metavar="I")
     run.set_defaults(func=cmd_run)
     ren = sub.add_parser("render", help="film the best controller found for a robot (GIF/MP4)")
     ren.add_argument("dir", help="results directory")
     ren.add_argument("--robot", required=True)
     ren.add_argument("--learner", help="only this learner's runs")
-    ren.add_argument("--repetition", type=int, help="only this run (with --learner)")
+    ren.add_argument("--repetition", type=natural, help="only this run (with --learner)")
     ren.add_argument("--best", action="store_true", help="the fastest evaluation (the default)")
-    ren.add_argument("--seconds", type=float, help="replay length (default: the trial length)")
+    ren.add_argument("--seconds", type=seconds, help="replay length (default: the trial length)")
     ren.add_argument("--out", metavar="FILE", help="default DIR/render/ROBOT-LEARNER.gif")
     ren.set_defaults(func=cmd_render)
     rep = sub.add_parser("report", help="report on an experiment's results (Markdown, HTML, JSON)")
@@ -418,7 +515,9 @@ def parser() -> argparse.ArgumentParser:
         help="a text file with one compact-notation body per line ('#' comments), or an "
         "evolution results directory (its latest population)",
     )
-    sel.add_argument("--n", type=int, required=True, help="how many bodies to choose")
+    sel.add_argument(
+        "--n", type=count, required=True, help="the suite's size, the --with bodies included"
+    )
     sel.add_argument(
         "--with",
         dest="fixed",
@@ -458,16 +557,35 @@ def enable_compilation_cache() -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+def storage_fault(error: OSError) -> str:
+    """An OSError in one line: the file and the system's reason."""
+    reason = error.strerror or str(error)
+    return f"{error.filename}: {reason}" if error.filename else reason
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
-    if args.command in ("run", "evaluate"):
-        enable_compilation_cache()
+    """Run one command; its exit status (`EXIT`), every error one line on stderr."""
+    command = "lsevo"
     try:
-        args.func(args)
+        try:
+            args = parser().parse_args(argv)
+        except SystemExit as done:  # --help, --version
+            return done.code if isinstance(done.code, int) else 0
+        command = f"lsevo {args.command}"
+        if args.command in ("run", "evaluate"):
+            enable_compilation_cache()
+        return args.func(args) or 0
     except UsageError as e:
-        print(f"lsevo {args.command}: error: {e}", file=sys.stderr)
-        return 2
-    return 0
+        print(f"{command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as e:
+        kept = "; what was written is kept, rerun to resume" if command == "lsevo run" else ""
+        print(f"{command}: storage error: {storage_fault(e)}{kept}", file=sys.stderr)
+        return EXIT_STORAGE
+    except KeyboardInterrupt:
+        kept = "; what was written is kept, rerun to resume" if command == "lsevo run" else ""
+        print(f"\n{command}: interrupted{kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -104,7 +104,7 @@ def read_bodies(path: str | Path) -> list[tuple[str, Module]]:
         try:
             found.append((f"{path}:{number}", parse(text)))
         except BodyError as error:
-            raise ValueError(f"{path}:{number}: {error}") from None
+            raise ValueError(f"{path}:{number}: {error.line()}") from None
     if not found:
         raise ValueError(f"{path}: no bodies (one compact-notation body per line)")
     return found

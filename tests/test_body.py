@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from lsevo import body as body_module
 from lsevo.body import (
     FACES,
     BodyError,
@@ -484,3 +485,42 @@ def test_save_refuses_an_invalid_body(tmp_path):
     with pytest.raises(BodyError):
         save(Module("core", 90), tmp_path / "bad.json")
     assert not list(tmp_path.iterdir())
+
+
+def _chain(depth: int) -> str:
+    """A core with a chain of `depth` hinges in compact notation."""
+    return "core{front: " + "H[" * (depth - 1) + "H" + "]" * (depth - 1) + "}"
+
+
+def test_a_body_as_deep_as_the_limit_is_parsed_laid_out_and_measured():
+    from lsevo.traits import traits
+
+    body = parse(_chain(body_module.MAX_DEPTH))
+    assert len(walk(body)) == body_module.MAX_DEPTH + 1
+    assert layout(body)[("front",) * body_module.MAX_DEPTH] == (body_module.MAX_DEPTH, 0)
+    assert traits(body)["size"] == body_module.MAX_DEPTH + 1
+    assert parse(format(body)) == body and from_dict(to_dict(body)) == body
+
+
+@pytest.mark.parametrize("depth", [body_module.MAX_DEPTH + 1, 500, 20_000])
+def test_a_deeper_body_is_refused_with_the_limit_not_a_recursion_error(depth):
+    with pytest.raises(BodyError, match="nested more than 100 modules deep"):
+        parse(_chain(depth))
+    deep = Module("hinge")
+    for _ in range(depth - 1):
+        deep = Module("hinge", 0, (("front", deep),))
+    with pytest.raises(BodyError, match="nested more than 100 modules deep"):
+        validate(Module("core", 0, (("front", deep),)))
+    assert len(walk(Module("core", 0, (("front", deep),)))) == depth + 1  # walks any depth
+    tree = {"kind": "hinge"}
+    for _ in range(min(depth, 300) - 1):
+        tree = {"kind": "hinge", "children": [{"face": "front", "module": tree}]}
+    with pytest.raises(BodyError, match="nested more than 100 modules deep"):
+        from_dict({"kind": "core", "children": [{"face": "front", "module": tree}]})
+
+
+def test_a_parse_error_fits_on_one_line():
+    with pytest.raises(BodyError) as caught:
+        parse("core{front: H[B], back: X}")
+    expected = "unknown module 'X' (expected core, H or B) (at core.back, column 25)"
+    assert caught.value.line() == expected

@@ -173,3 +173,64 @@ def test_render_without_matching_runs_is_a_user_error(tmp_path, capsys):
     assert main(["render", str(out), "--robot", "spider", "--learner", "bo"]) == 2
     assert "no stable evaluation" in capsys.readouterr().err
     assert main(["render", str(tmp_path / "nothing"), "--robot", "spider"]) == 2
+
+
+def _one_line_error(capsys, argv, status=2):
+    """Run `argv` in-process; its stderr, which must be one line, and no traceback."""
+    assert main(argv) == status
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["evaluate", "spider", "--random", "2", "--seconds", "nan"], "positive, finite"),
+        (["evaluate", "spider", "--random", "2", "--seconds", "inf"], "positive, finite"),
+        (["evaluate", "spider", "--random", "2", "--seconds", "-1"], "positive, finite"),
+        (["evaluate", "spider", "--random", "2", "--seconds", "x"], "not a number"),
+        (["evaluate", "spider", "--random", "0"], "must be at least 1"),
+        (["evaluate", "spider", "--random", "2", "--seed", "-1"], "must not be negative"),
+        (["evaluate", "spider"], "one of the arguments --random --params is required"),
+        (["nosuch"], "invalid choice"),
+        ([], "required"),
+        (["suite", "select", "pop.txt", "--n", "0"], "must be at least 1"),
+        (["render", "dir", "--robot", "spider", "--seconds", "0"], "positive, finite"),
+        (["render", "dir", "--robot", "spider", "--seconds", "-1"], "positive, finite"),
+        (["render", "dir", "--robot", "spider", "--repetition", "-2"], "must not be negative"),
+        (["run", "x.toml", "--out", "o", "--num-processes", "0"], "must be at least 1"),
+    ],
+)
+def test_argument_mistakes_are_one_line_with_status_2(capsys, argv, message):
+    assert message in _one_line_error(capsys, argv)
+
+
+def test_version_and_exit_statuses_in_help(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("lsevo ")
+    assert main(["run", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "130 interrupted (Ctrl-C); rerun the same command to resume" in text
+    assert "3 a storage fault" in text and "2 a mistake" in text
+
+
+def test_an_empty_or_odd_parameter_file_is_one_clean_line(tmp_path, capsys):
+    empty = tmp_path / "empty.txt"
+    empty.write_text("")
+    err = _one_line_error(capsys, ["evaluate", "spider", "--params", str(empty)])
+    assert f"{empty}: holds no parameters" in err and "Warning" not in err
+    for name, text in [("deep.json", "[" * 100_000), ("keys.json", '{"x": 1}')]:
+        odd = tmp_path / name
+        odd.write_text(text)
+        assert f"cannot read parameters from {odd}" in _one_line_error(
+            capsys, ["evaluate", "spider", "--params", str(odd)]
+        )
+
+
+def test_invalid_robot_json_names_the_file(tmp_path, capsys):
+    robot = tmp_path / "robot.json"
+    robot.write_text('{"name": "x", "body": ')
+    assert f"{robot}: not valid JSON" in _one_line_error(capsys, ["show", str(robot)])
+    robot.write_text('{"name": "x", "body": {"kind": "core", "children": [{"face": "up"}]}}')
+    assert f"{robot}: " in _one_line_error(capsys, ["show", str(robot)])

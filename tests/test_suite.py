@@ -98,14 +98,14 @@ def test_the_command_picks_a_spread_out_suite(tmp_path):
     population.write_text("\n".join([*lines, lines[0]]) + "\n")  # a duplicate is counted once
     out = tmp_path / "suite.txt"
     done = lsevo(
-        "suite", "select", str(population), "--n", "4", "--with", "spider", "--json",
+        "suite", "select", str(population), "--n", "5", "--with", "spider", "--json",
         "--out", str(out),
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
     assert result["population"] == 21 and result["candidates"] == 19  # spider and its copy out
     selected = result["selected"]
-    assert [row["fixed"] for row in selected] == [True] + [False] * 4
+    assert [row["fixed"] for row in selected] == [True] + [False] * 4  # --with counts toward N
     assert selected[0]["body"] == format(robots.load("spider"))
     bodies = [robots.load(name) for name in names]
     spider = names.index("spider")
@@ -126,3 +126,11 @@ def test_the_command_names_the_bad_line_and_refuses_too_many(tmp_path):
     assert done.returncode == 2 and "cannot choose 3 of 2" in done.stderr
     done = lsevo("suite", "select", str(tmp_path / "missing.txt"), "--n", "3")
     assert done.returncode == 2 and "no such population file" in done.stderr
+    done = lsevo(
+        "suite", "select", str(population), "--n", "1", "--with", "spider", "--with", "gecko"
+    )
+    assert done.returncode == 2 and "fewer than the 2 --with bodies" in done.stderr
+    done = lsevo(
+        "suite", "select", str(population), "--n", "2", "--with", "spider", "--with", "spider"
+    )
+    assert done.returncode == 2 and "names one body twice" in done.stderr
