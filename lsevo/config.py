@@ -9,7 +9,7 @@
     seed = 0
 
     [learners.nipes]                  # optional: overrides of a learner's settings
-    threshold_unit = "cm/s"
+    fitness_scale = 0.01              # (lsevo.learners.nipes.NipesConfig): thresholds in m/s
 
     [simulation]                      # optional: overrides of lsevo.model.SimConfig
     timestep = 0.005
@@ -23,12 +23,15 @@
     max_waste = 2.0                   # padding a batch may waste (lsevo.batch.group); inf or
                                       # "inf": every robot in one padded batch
 
-Every mistake is a ConfigError that names the file and the key.
+Every mistake is a ConfigError that names the file and the key. A [simulation] value must
+have the type of its SimConfig default (a number for a float, a list of numbers for a tuple),
+be finite, and positive where `POSITIVE` says so.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,15 +94,65 @@ def sim_config(simulation: dict[str, Any]) -> SimConfig:
     return SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in simulation.items()})
 
 
+POSITIVE = frozenset(
+    {"timestep", "control_period", "iterations", "ls_iterations", "corners", "unroll", "kp"}
+    | {"corner_radius", "joint_range", "torque_limit", "speed_limit"}
+)
+
+
+def _number(value: Any) -> bool:
+    """An int or a float, not a bool."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _simulation_value(where: str, key: str, value: Any) -> None:
+    """ConfigError unless `value` fits SimConfig field `key` (module docstring)."""
+    default = getattr(SimConfig(), key)
+    if isinstance(default, bool | str):
+        meaning = "true or false" if isinstance(default, bool) else "a string"
+        fits, numbers = isinstance(value, type(default)), []
+    elif isinstance(default, tuple):
+        meaning = f"a list of {len(default)} numbers"
+        fits = isinstance(value, list) and len(value) == len(default)
+        numbers = list(value) if fits else []
+        fits = fits and all(map(_number, numbers))
+    else:
+        meaning = "an integer" if isinstance(default, int) else "a number"
+        fits = _number(value) and (isinstance(value, int) or isinstance(default, float))
+        numbers = [value]
+    if fits and numbers:
+        meaning += ", finite" + (" and > 0" if key in POSITIVE else "")
+        fits = all(math.isfinite(v) and (v > 0 or key not in POSITIVE) for v in numbers)
+    if not fits:
+        raise ConfigError(f"{where}: simulation.{key} must be {meaning}, got {value!r}")
+
+
+def check_simulation(where: str, table: Any) -> dict[str, Any]:
+    """A [simulation] table, its keys and value types checked; ConfigError naming the key."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: [simulation] must be a table, got {table!r}")
+    bad = set(table) - _SIM_FIELDS
+    if bad:
+        raise ConfigError(
+            f"{where}: unknown key(s) in [simulation]: {sorted(bad)}; valid: {sorted(_SIM_FIELDS)}"
+        )
+    for key, value in table.items():
+        _simulation_value(where, key, value)
+    try:
+        sim_config(table)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{where}: [simulation]: {e}") from None
+    return table
+
+
 def simulation_changes(text: str) -> dict[str, Any]:
     """Overrides of SimConfig written as the fields of a TOML inline table, as on a command
     line (`integrator = "Euler", timestep = 0.0025`); ConfigError naming the text."""
     try:
         changes = tomllib.loads(f"simulation = {{{text}}}")["simulation"]
-        sim_config(changes)
-    except (tomllib.TOMLDecodeError, TypeError, ValueError) as e:
+    except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"simulation setting {text!r}: {e}") from None
-    return changes
+    return check_simulation(f"simulation setting {text!r}", changes)
 
 
 def waste_to_data(max_waste: float) -> float | str:
@@ -108,8 +161,8 @@ def waste_to_data(max_waste: float) -> float | str:
 
 
 _SECTIONS = {"experiment", "learners", "simulation", "controller", "engine"}
-_REQUIRED = ("learners", "robots", "repetitions", "budget", "trial_seconds")
 _SIM_FIELDS = {f.name for f in dataclasses.fields(SimConfig)}
+_REQUIRED = ("learners", "robots", "repetitions", "budget", "trial_seconds")
 
 
 def _positive_int(where: str, value: Any) -> int:
@@ -131,7 +184,9 @@ def _robots(where: str, value: Any) -> tuple[str, ...]:
     for name in names:
         try:
             robots.resolve(name)
-        except (BodyError, LookupError, OSError) as e:
+        except BodyError as e:
+            raise ConfigError(f"{where}: {e.line()}") from e
+        except (LookupError, OSError, ValueError) as e:
             raise ConfigError(f"{where}: {e.args[0] if e.args else e}") from e
     return names
 
@@ -143,9 +198,12 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
         raise ConfigError(
             f"{where}: unknown section(s) {sorted(unknown)}; valid: {sorted(_SECTIONS)}"
         )
-    exp = data.get("experiment")
-    if not isinstance(exp, dict):
+    if "experiment" not in data:
         raise ConfigError(f"{where}: missing [experiment] section")
+    for section in _SECTIONS & set(data):
+        if not isinstance(data[section], dict):
+            raise ConfigError(f"{where}: [{section}] must be a table, got {data[section]!r}")
+    exp = data["experiment"]
     missing = [k for k in _REQUIRED if k not in exp]
     if missing:
         raise ConfigError(f"{where}: [experiment] lacks {', '.join(missing)}")
@@ -160,8 +218,10 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
                 f"valid: {list(learners.NAMES)}"
             )
     seconds = exp["trial_seconds"]
-    if not isinstance(seconds, int | float) or isinstance(seconds, bool) or seconds <= 0:
-        raise ConfigError(f"{where}: experiment.trial_seconds must be a positive number")
+    if not _number(seconds) or not (math.isfinite(seconds) and seconds > 0):
+        raise ConfigError(
+            f"{where}: experiment.trial_seconds must be a positive, finite number, got {seconds!r}"
+        )
     seed = exp.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ConfigError(f"{where}: experiment.seed must be a non-negative integer")
@@ -172,12 +232,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
                 f"{where}: [learners.{name}] is not a table of a learner in "
                 f"experiment.learners {list(names)}"
             )
-    simulation = data.get("simulation", {})
-    bad = set(simulation) - _SIM_FIELDS
-    if bad:
-        raise ConfigError(
-            f"{where}: unknown key(s) in [simulation]: {sorted(bad)}; valid: {sorted(_SIM_FIELDS)}"
-        )
+    simulation = check_simulation(where, data.get("simulation", {}))
     controller = data.get("controller", {})
     if set(controller) - {"neighbours"} or controller.get("neighbours", "within2") not in cpg.RULES:
         raise ConfigError(f"{where}: [controller] takes only neighbours = one of {cpg.RULES}")
@@ -238,6 +293,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"cannot read {path}: {e.strerror or e}") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not UTF-8 text ({e.reason} at byte {e.start})") from e
 
 
 def load(path: str | Path) -> ExperimentConfig:
