@@ -83,10 +83,27 @@ def inherit(parent: Module, params: Any, child: Module, rule: cpg.Rule = "within
     return out
 
 
+def typed_key(key: Any) -> jax.Array:
+    """`key` as typed PRNG keys: typed ones as they are, raw uint32 key data (the legacy
+    jax.random.PRNGKey, or a stack of them) wrapped; TypeError for anything else."""
+    dtype = getattr(key, "dtype", None)
+    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
+        return key
+    if dtype == np.uint32:
+        try:
+            return jax.random.wrap_key_data(key)
+        except (TypeError, ValueError):
+            pass
+    raise TypeError(
+        "key must be a PRNG key (jax.random.key or jax.random.PRNGKey) or an array of them, "
+        f"got {type(key).__name__} {getattr(key, 'shape', '')}"
+    )
+
+
 def body_keys(key: jax.Array, bodies: Sequence[Module]) -> list[jax.Array]:
-    """Each body's learning key (see the module docstring): from one key, or one key per body."""
-    if not jax.dtypes.issubdtype(getattr(key, "dtype", None), jax.dtypes.prng_key):
-        raise TypeError("key must be a typed PRNG key (jax.random.key), or an array of them")
+    """Each body's learning key (see the module docstring): from one key, or one key per body
+    (typed keys or raw uint32 key data)."""
+    key = typed_key(key)
     if key.shape == ():
         return [jax.random.fold_in(key, zlib.crc32(notation(body).encode())) for body in bodies]
     if key.shape != (len(bodies),):

@@ -90,8 +90,13 @@ def test_keys_follow_the_body_not_its_place():
     )
     with pytest.raises(ValueError, match="one per body"):
         body_keys(own, [SMALL])
-    with pytest.raises(TypeError, match="typed PRNG key"):
-        body_keys(jax.random.PRNGKey(0), [SMALL])
+    legacy = body_keys(jax.random.PRNGKey(0), [SMALL, OTHER])  # raw uint32 key data
+    assert all((data(k) == data(o)).all() for k, o in zip(legacy, [a, b], strict=True))
+    stacked = body_keys(jax.random.key_data(own), [SMALL] * 3)
+    assert all((data(k) == data(o)).all() for k, o in zip(stacked, own, strict=True))
+    for bad in (0, np.zeros(2, np.float32), np.zeros(3, np.uint32)):
+        with pytest.raises(TypeError, match="jax.random.key or jax.random.PRNGKey"):
+            body_keys(bad, [SMALL])
 
 
 def test_bad_inputs_are_refused_before_any_simulation():
