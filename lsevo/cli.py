@@ -157,7 +157,7 @@ def load_params(path: str, num_params: int) -> np.ndarray:
             else:
                 data = np.loadtxt(file, ndmin=2)
             params = np.atleast_2d(np.asarray(data, dtype=np.float64))
-    except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
+    except (OSError, EOFError, ValueError, KeyError, TypeError, RecursionError) as e:
         reason = f"no 'params' key {e}" if isinstance(e, KeyError) else str(e).splitlines()[0]
         raise UsageError(f"cannot read parameters from {path}: {reason}") from e
     if params.size == 0:
