@@ -234,3 +234,14 @@ def test_invalid_robot_json_names_the_file(tmp_path, capsys):
     assert f"{robot}: not valid JSON" in _one_line_error(capsys, ["show", str(robot)])
     robot.write_text('{"name": "x", "body": {"kind": "core", "children": [{"face": "up"}]}}')
     assert f"{robot}: " in _one_line_error(capsys, ["show", str(robot)])
+
+
+def test_the_readme_documents_every_exit_status():
+    from pathlib import Path
+
+    from lsevo.cli import EXIT
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    section = readme.split("### Exit statuses")[1].split("\n## ")[0]
+    rows = [line.split("|")[1].strip() for line in section.splitlines() if line.startswith("| ")]
+    assert {int(row) for row in rows if row.isdigit()} == set(EXIT)
