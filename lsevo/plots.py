@@ -16,11 +16,14 @@ import pandas as pd
 from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from matplotlib.transforms import Bbox
 
 from lsevo.landscape import AXES, SIGMA, Scale, landscape
+from lsevo.results import atomic_write
 
 COLOURS = {"bo": "tab:blue", "nipes": "tab:red", "revde": "tab:green", "random": "tab:grey"}
 LABELS = {"bo": "BO", "nipes": "NIPES", "revde": "RevDE", "random": "random", "ppo": "PPO"}
@@ -56,29 +59,37 @@ def _figure(width: float, height: float) -> Figure:
 
 
 def _save(figure: Figure, path: str | Path) -> Path:
-    """Write `figure` as a PNG and return its path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120, format="png")
-    return path
+    """Write `figure` as a PNG, atomically, and return its path."""
+    return atomic_write(Path(path), lambda file: figure.savefig(file, dpi=120, format="png"))
 
 
 def _run_counts(curves: pd.DataFrame) -> str:
     """'n = 30 runs' or 'n = 28-30 runs': the runs behind each curve's last point."""
     last = curves[curves["evaluations"] == curves["evaluations"].max()]["runs"]
     low, high = int(last.min()), int(last.max())
-    return f"n = {low} runs" if low == high else f"n = {low}-{high} runs"
+    runs = "run" if high == 1 else "runs"
+    return f"n = {low} {runs}" if low == high else f"n = {low}-{high} {runs}"
 
 
-def plot_learning_curves(curves: pd.DataFrame, path: str | Path, columns: int = 5) -> Path:
-    """One panel per robot of `learning_curves`: mean best-so-far per learner, 95 % band."""
+def band_note(curves: pd.DataFrame) -> str:
+    """What the curves' bands are: a 95 % CI where two runs or more give one, else none."""
+    runs = curves["runs"]
+    if runs.max() < 2:
+        return f"no band: one run per curve ({_run_counts(curves)})"
+    where = "" if runs.min() >= 2 else ", none where n = 1"
+    return f"bands: 95 % CI, mean ± 1.96 SE{where} ({_run_counts(curves)})"
+
+
+def learning_curves_figure(curves: pd.DataFrame, columns: int = 5) -> Figure:
+    """One panel per robot of `learning_curves`: mean best-so-far per learner, 95 % band
+    where a point has two runs or more (`band_note`)."""
     if curves.empty:
         raise ValueError("no learning curves to plot")
     robots = sorted(curves["robot"].unique())
     colours = learner_colours(curves["learner"])
     columns = min(columns, len(robots))
     rows = -(-len(robots) // columns)
-    figure = _figure(3.2 * columns, 2.5 * rows + 1.1)
+    figure = _figure(max(3.2 * columns, 6.4), 2.5 * rows + 1.3)
     panels = figure.subplots(rows, columns, sharex=True, squeeze=False).ravel()
     for panel, robot in zip(panels, robots, strict=False):
         panel_curves = curves[curves["robot"] == robot]
@@ -92,31 +103,40 @@ def plot_learning_curves(curves: pd.DataFrame, path: str | Path, columns: int = 
                 lw=1.4,
                 label=learner_label(learner),
             )
-            panel.fill_between(
-                curve["evaluations"], curve["lower"], curve["upper"], color=colour, alpha=0.25, lw=0
-            )
+            banded = curve["runs"] >= 2
+            if banded.any():
+                panel.fill_between(
+                    curve["evaluations"],
+                    curve["lower"],
+                    curve["upper"],
+                    where=banded,
+                    color=colour,
+                    alpha=0.25,
+                    lw=0,
+                )
         panel.set_title(robot)
         panel.grid(alpha=0.3)
     for panel in panels[len(robots) :]:
         panel.set_visible(False)
     handles, labels = panels[0].get_legend_handles_labels()
-    separator = "; " if len(robots) > 2 else "\n"  # a narrow figure takes two lines
-    title = (
-        f"Learning curves: mean best-so-far fitness{separator}bands: 95 % CI, mean ± 1.96 SE "
-        f"({_run_counts(curves)})"
-    )
+    separator = "; " if columns > 2 else "\n"  # a narrow figure takes two lines
     figure.legend(
         handles,
         labels,
         loc="outside upper center",
         ncols=len(labels),
-        title=title,
+        title=f"Learning curves: mean best-so-far fitness{separator}{band_note(curves)}",
         title_fontsize="large",
         frameon=False,
     )
     figure.supxlabel("evaluations")
     figure.supylabel(f"mean best fitness so far ({UNIT})")
-    return _save(figure, path)
+    return figure
+
+
+def plot_learning_curves(curves: pd.DataFrame, path: str | Path, columns: int = 5) -> Path:
+    """`learning_curves_figure` as a PNG."""
+    return _save(learning_curves_figure(curves, columns), path)
 
 
 def _coincident(names: tuple[str, ...], points: np.ndarray) -> dict[tuple[float, float], str]:
@@ -184,16 +204,37 @@ def _label_points(panel: Axes, labels: dict[tuple[float, float], str], fontsize:
         taken.append(box)
 
 
-def plot_landscapes(
+MIN_ROBOTS = 3  # fewer robots give no landscape to interpolate: their points only
+REACH = 3.0  # a landscape is drawn within REACH * sigma of a robot, blank beyond
+
+
+def _colour_range(low: float, high: float) -> tuple[float, float]:
+    """A colour scale's (low, high), widened around a single value so that its ticks differ."""
+    if high > low:
+        return low, high
+    pad = max(abs(low) * 0.05, 0.05)
+    return low - pad, high + pad
+
+
+def _far(surface, sigma: float) -> np.ndarray:
+    """Grid cells farther than REACH * sigma from every robot (where F says nothing)."""
+    gx, gy = np.meshgrid(surface.x, surface.y)
+    cells = np.stack([gx, gy], axis=-1)[:, :, None, :]
+    nearest = np.linalg.norm(cells - surface.points[None, None], axis=-1).min(axis=-1)
+    return nearest > REACH * sigma
+
+
+def landscape_figure(
     robots: pd.DataFrame,
     traits: pd.DataFrame,
-    path: str | Path,
     axes: tuple[str, str] = AXES,
     scale: Scale = "natural",
     sigma: float = SIGMA,
     columns: int = 4,
-) -> Path:
-    """One contour panel per learner of the MBF landscape over two traits, on one colour scale.
+) -> Figure:
+    """One contour panel per learner of the MBF landscape over two traits, on one colour scale,
+    blank farther than REACH * sigma from every robot; with fewer than MIN_ROBOTS robots only
+    the robots, coloured by their MBF (no landscape to interpolate).
 
     `robots` is `robot_measures` (robots without a finished run are left out), `traits` the
     trait table of the experiment's robots (`landscape.robot_traits`).
@@ -203,20 +244,28 @@ def plot_landscapes(
         learner: landscape(robots.loc[learner, "mbf"].dropna(), traits, axes, scale, sigma)
         for learner in learners
     }
-    low = min(surface.minimum for surface in maps.values())
-    high = max(surface.maximum for surface in maps.values())
-    levels = np.linspace(low, high, 16) if high > low else 16
+    low, high = _colour_range(
+        min(surface.minimum for surface in maps.values()),
+        max(surface.maximum for surface in maps.values()),
+    )
+    levels = np.linspace(low, high, 16)
+    count = max(len(surface.robots) for surface in maps.values())
+    few = count < MIN_ROBOTS
     columns = min(columns, len(learners))
     rows = -(-len(learners) // columns)
-    figure = _figure(5.2 * columns + 1.0, 5.6 * rows + 0.4)
+    figure = _figure(5.2 * columns + 1.0, 5.6 * rows + 0.6)
     panels = figure.subplots(rows, columns, squeeze=False).ravel()
     suffix = " (min-max scaled)" if scale == "minmax" else ""
+    mappable = ScalarMappable(Normalize(low, high), "viridis")
     for panel, (learner, surface) in zip(panels, maps.items(), strict=False):
-        filled = panel.contourf(surface.x, surface.y, surface.values, levels=levels, cmap="viridis")
+        if not few:
+            values = np.ma.masked_array(surface.values, _far(surface, sigma))
+            panel.contourf(surface.x, surface.y, values, levels=levels, cmap="viridis")
+        colours = {"c": surface.fitness, "cmap": "viridis", "norm": mappable.norm}
         panel.scatter(
             *surface.points.T,
-            s=16,
-            c="white",
+            s=60 if few else 16,
+            **(colours if few else {"c": "white"}),
             edgecolors="black",
             linewidths=0.7,
             clip_on=False,
@@ -225,20 +274,39 @@ def plot_landscapes(
         panel.set_title(
             f"{learner_label(learner)}: min {surface.minimum:.2f}, max {surface.maximum:.2f} {UNIT}"
         )
-        panel.set(xlim=(-0.03, 1.03), ylim=(-0.03, 1.03), aspect="equal")
+        panel.set(xlim=(-0.03, 1.03), ylim=(-0.03, 1.03), aspect="equal", facecolor="0.94")
         panel.set_xlabel(axes[0] + suffix)
         panel.set_ylabel(axes[1] + suffix)
     for panel in panels[len(learners) :]:
         panel.set_visible(False)
-    figure.colorbar(
-        filled, ax=list(panels), label=f"interpolated MBF ({UNIT})", format="%.1f", shrink=0.8
-    )
-    figure.suptitle(f"Fitness landscape: robots' MBF interpolated by a Gaussian mask, σ = {sigma}")
+    label = f"{'robot' if few else 'interpolated'} MBF ({UNIT})"
+    figure.colorbar(mappable, ax=list(panels), label=label, shrink=0.8)
+    if few:
+        title = f"Robots' MBF: {count} robot(s), too few to interpolate a landscape"
+    else:
+        title = (
+            f"Fitness landscape: robots' MBF interpolated by a Gaussian mask, σ = {sigma}; "
+            f"blank beyond {REACH:g}σ of every robot"
+        )
+    figure.suptitle(title)
     figure.draw_without_rendering()
     figure.set_layout_engine("none")  # freeze the layout for the label placement
     for panel, surface in zip(panels, maps.values(), strict=False):
         _label_points(panel, _coincident(surface.robots, surface.points), fontsize=7)
-    return _save(figure, path)
+    return figure
+
+
+def plot_landscapes(
+    robots: pd.DataFrame,
+    traits: pd.DataFrame,
+    path: str | Path,
+    axes: tuple[str, str] = AXES,
+    scale: Scale = "natural",
+    sigma: float = SIGMA,
+    columns: int = 4,
+) -> Path:
+    """`landscape_figure` as a PNG."""
+    return _save(landscape_figure(robots, traits, axes, scale, sigma, columns), path)
 
 
 def _run_colours(labels: Iterable[str]) -> dict[str, str]:

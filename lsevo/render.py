@@ -43,6 +43,7 @@ from lsevo.model import (
     SimConfig,
     mjcf,
 )
+from lsevo.results import atomic_write
 from lsevo.trial import rollout_c
 
 Size = tuple[int, int]  # (width, height) in pixels
@@ -264,11 +265,17 @@ def robot_image(
     return image
 
 
+def grid(count: int, columns: int) -> tuple[int, int]:
+    """(rows, columns) of a figure of `count` panels, at most `columns` wide: no empty column."""
+    columns = max(1, min(columns, count))
+    return math.ceil(count / columns), columns
+
+
 def bodies_figure(
     bodies: Sequence[Module], titles: Sequence[str], path: str | os.PathLike, columns: int = 5
 ) -> Path:
-    """A grid of the bodies' images, each with its title, as PNG."""
-    rows = math.ceil(len(bodies) / columns)
+    """A grid of the bodies' images, each with its title, as PNG (written atomically)."""
+    rows, columns = grid(len(bodies), columns)
     figure = Figure(figsize=(2.6 * columns, 2.2 * rows), layout="constrained")
     FigureCanvasAgg(figure)
     axes = figure.subplots(rows, columns, squeeze=False).ravel()
@@ -277,8 +284,7 @@ def bodies_figure(
         ax.set_title(title, fontsize=11)
     for ax in axes:
         ax.set_axis_off()
-    figure.savefig(path, dpi=120)
-    return Path(path)
+    return atomic_write(Path(path), lambda file: figure.savefig(file, dpi=120, format="png"))
 
 
 def suite_figure(names: Sequence[str], path: str | os.PathLike, columns: int = 5) -> Path:
@@ -349,7 +355,8 @@ def _write_gif(frames: list[Image.Image], path: Path, fps: float) -> None:
     """
     palette = frames[0].quantize(colors=256, method=Image.Quantize.MEDIANCUT)
     indexed = [frame.quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
-    indexed[0].save(path, save_all=True, append_images=indexed[1:], duration=1000 / fps, loop=0)
+    options = {"save_all": True, "append_images": indexed[1:], "duration": 1000 / fps, "loop": 0}
+    atomic_write(path, lambda file: indexed[0].save(file, format="GIF", **options))
 
 
 def _write_mp4(frames: list[Image.Image], path: Path, fps: float, ffmpeg: str) -> None:
@@ -359,9 +366,14 @@ def _write_mp4(frames: list[Image.Image], path: Path, fps: float, ffmpeg: str) -
         f"-loglevel error -y -f rawvideo -pix_fmt rgb24 -s {width}x{height} -r {fps:g} -i - "
         "-vf pad=ceil(iw/2)*2:ceil(ih/2)*2 -pix_fmt yuv420p"
     )
-    command = [ffmpeg, *options.split(), str(path)]
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp.mp4")  # renamed when whole
     raw = b"".join(frame.tobytes() for frame in frames)
-    subprocess.run(command, input=raw, check=True, capture_output=True)
+    try:
+        command = [ffmpeg, *options.split(), str(temporary)]
+        subprocess.run(command, input=raw, check=True, capture_output=True)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
 
 
 def gait_video(

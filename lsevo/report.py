@@ -25,7 +25,14 @@ import pandas as pd
 
 from lsevo import measures, stats
 from lsevo.landscape import AXES, SIGMA, Scale, robot_traits, scale_traits
-from lsevo.plots import UNIT, learner_label, learner_order, plot_landscapes, plot_learning_curves
+from lsevo.plots import (
+    UNIT,
+    band_note,
+    learner_label,
+    learner_order,
+    plot_landscapes,
+    plot_learning_curves,
+)
 from lsevo.results import experiment
 
 TITLE = "lsevo report"
@@ -331,7 +338,8 @@ def draw(analysis: Analysis, traits: Traits, out: Path) -> dict[str, Plot]:
     curves = measures.learning_curves(analysis.evaluations, analysis.experiment["budget"])
     curves_file = f"{FIGURES}/learning_curves.png"
     plot_learning_curves(curves, out / curves_file)
-    plots = suite | {"learning_curves": Plot(captions["learning_curves"], curves_file)}
+    caption = f"Mean best-so-far fitness per robot; {band_note(curves)}"
+    plots = suite | {"learning_curves": Plot(caption, curves_file)}
     if traits.table is None:
         return {**plots, "landscape": Plot(captions["landscape"], note=traits.note)}
     landscape_file = f"{FIGURES}/landscape_{x}_{y}.png"
