@@ -28,6 +28,9 @@
     threads = 8                       # MuJoCo C (impl "c"): threads stepping trials; default
                                       # one per core. Not part of the experiment: a resumed
                                       # run may use another count, the results are the same
+    cluster = "tcp://host:8786"       # MuJoCo C: the trials over a Dask cluster's workers
+                                      # (lsevo.cluster; a scheduler file, or local:N for N
+                                      # processes here); not part of the experiment either
 
 Every mistake is a ConfigError that names the file and the key. A [simulation] value must
 have the type of its SimConfig default (a number for a float, a list of numbers for a tuple),
@@ -69,6 +72,9 @@ class ExperimentConfig:
     lane_growth: int = 2
     max_waste: float = 2.0
     threads: int | None = None  # MuJoCo C's thread count (None: one per core); not in to_dict
+    cluster: str | None = (
+        None  # MuJoCo C's trials over a Dask cluster (lsevo.cluster); not in to_dict
+    )
     preset: str = ""  # the protocol preset's name ([experiment] preset), "" for none
 
     @property
@@ -249,9 +255,16 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     if set(controller) - {"neighbours"} or controller.get("neighbours", "within2") not in cpg.RULES:
         raise ConfigError(f"{where}: [controller] takes only neighbours = one of {cpg.RULES}")
     engine = data.get("engine", {})
-    if set(engine) - {"checkpoint_every", "lane_growth", "max_waste", "threads"}:
+    if set(engine) - {"checkpoint_every", "lane_growth", "max_waste", "threads", "cluster"}:
         raise ConfigError(
-            f"{where}: [engine] takes only checkpoint_every, lane_growth, max_waste and threads"
+            f"{where}: [engine] takes only checkpoint_every, lane_growth, max_waste, threads "
+            "and cluster"
+        )
+    address = engine.get("cluster")
+    if address is not None and (not isinstance(address, str) or not address):
+        raise ConfigError(
+            f"{where}: engine.cluster must be a Dask scheduler address, a scheduler file or "
+            f"local:N, got {address!r}"
         )
     threads = engine.get("threads")
     if threads is not None:
@@ -279,6 +292,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
         lane_growth=growth,
         max_waste=float(max_waste),
         threads=threads,
+        cluster=address,
         preset=preset,
     )
     _check_buildable(cfg, where)

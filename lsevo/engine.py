@@ -41,7 +41,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from lsevo import backend, cpg, learners, robots
+from lsevo import backend, cluster, cpg, learners, robots
 from lsevo import batch as padded
 from lsevo.body import Module
 from lsevo.config import ExperimentConfig
@@ -89,6 +89,8 @@ class SimBatch:
     wiring: cpg.Wiring | None = None  # stacked, leading axis = robot; width = union's hinges
     hinge_index: np.ndarray | None = None  # (robots, union hinges) padded with nu
     models: tuple[mujoco.MjModel, ...] = ()  # MuJoCo C: each robot's own model
+    bodies: tuple[Module, ...] = ()  # MuJoCo C: the bodies (what a cluster's workers build)
+    rule: str = "within2"  # the CPG neighbour rule of `nets`
 
     def args(self, lanes: int) -> tuple[Any, ...]:
         """(model, reset data, wiring, hinge index) as `simulator` takes them for `lanes`
@@ -118,7 +120,8 @@ def sim_batch(
     nets = tuple(cpg.network(body, rule) for body in bodies)
     if sim.impl == "c":
         models = tuple(mj_model(body, sim) for body in bodies)
-        return SimBatch(tuple(names), nets, max(n.num_params for n in nets), models=models)
+        width = max(n.num_params for n in nets)
+        return SimBatch(tuple(names), nets, width, models=models, bodies=tuple(bodies), rule=rule)
     batch = padded.compile(bodies, sim, base)
     hinges, pairs = batch.num_actuators, lane_count(max(1, *(len(n.pairs) for n in nets)))
     index = np.full((len(bodies), hinges), hinges, np.int32)
@@ -177,20 +180,29 @@ def simulator(cfg: SimConfig, periods: int) -> Any:
 
 
 def simulate_c(
-    sim: SimBatch, cfg: SimConfig, periods: int, slots: Any, params: Any, threads: int | None
+    sim: SimBatch,
+    cfg: SimConfig,
+    periods: int,
+    slots: Any,
+    params: Any,
+    threads: int | None,
+    client: Any = None,
 ) -> np.ndarray:
     """Speeds (cm/s) of lanes on MuJoCo C: lane i runs params[i] on robot slots[i] of the
-    batch, on that robot's own model; every lane's trial goes to one pool of threads."""
+    batch, on that robot's own model; every lane's trial goes to one pool of threads, or with
+    a Dask `client` to the cluster's workers (lsevo.cluster)."""
     slots, params = np.asarray(slots), np.asarray(params)
     lanes = [np.flatnonzero(slots == r) for r in range(len(sim.robots))]
-    jobs = [
-        (sim.models[r], sim.nets[r], params[i, : sim.nets[r].num_params])
-        for r, i in enumerate(lanes)
-        if len(i)
-    ]
+    used = [r for r, i in enumerate(lanes) if len(i)]
+    rows = [params[lanes[r], : sim.nets[r].num_params] for r in used]
+    if client is None:
+        jobs = [(sim.models[r], sim.nets[r], p) for r, p in zip(used, rows, strict=True)]
+        done = speeds_c_many(jobs, cfg, periods, threads)
+    else:
+        jobs = [(sim.bodies[r], sim.rule, p) for r, p in zip(used, rows, strict=True)]
+        done = cluster.speeds(client, jobs, cfg, periods)
     speeds = np.full(len(slots), np.nan)
-    done = speeds_c_many(jobs, cfg, periods, threads)
-    for i, s in zip([i for i in lanes if len(i)], done, strict=True):
+    for i, s in zip([lanes[r] for r in used], done, strict=True):
         speeds[i] = s
     return speeds
 
@@ -316,6 +328,13 @@ class Engine:
         self.cfg = cfg
         self.sim = backend.resolved(cfg.sim if impl is None else cfg.sim.replace(impl=impl))
         backend.check_available(self.sim.impl)
+        self.client = None  # a Dask client where [engine] cluster spreads MuJoCo C's trials
+        if cfg.cluster is not None:
+            if self.sim.impl != "c":
+                raise ValueError(
+                    f"[engine] cluster spreads MuJoCo C trials: impl is {self.sim.impl!r}"
+                )
+            self.client = cluster.connect(cfg.cluster)
         if self.sim.impl == "c" and jax.process_count() > 1:
             raise ValueError(
                 'impl = "c" steps trials on this host\'s cores; under jax.distributed every '
@@ -524,7 +543,7 @@ class Engine:
             real = to_host((slots[:count], params[:count]))
             speeds = np.full(len(slots), np.nan, np.float32)
             speeds[:count] = simulate_c(
-                self.sims[s], self.sim, self.periods, *real, self.cfg.threads
+                self.sims[s], self.sim, self.periods, *real, self.cfg.threads, self.client
             )
             return jnp.asarray(speeds)
         simulate = simulator(self.sim, self.periods)

@@ -34,7 +34,7 @@ class FakeEngine:
     interrupt_at: int | None = None  # tick at which to deliver SIGINT (twice: `interrupts`)
     interrupts = 1
 
-    def __init__(self, cfg):
+    def __init__(self, cfg, impl=None):
         self.cfg = cfg
         self.runs = [
             RunId(learner, robot, k)
