@@ -118,7 +118,8 @@ def check_columns(frame: pd.DataFrame) -> None:
 def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
     """Write `path` through a hidden temporary file in its folder, synced, then renamed.
 
-    The file gets the permissions the umask allows, as any new file would.
+    The file gets the permissions the umask allows, as any new file would. An OSError that
+    names no file (a full disk, seen by write) is raised again naming `path`.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
@@ -128,6 +129,11 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
             file.flush()
             os.fsync(file.fileno())
         os.replace(temporary, path)
+    except OSError as error:
+        temporary.unlink(missing_ok=True)
+        if error.filename is None and error.errno is not None:
+            raise OSError(error.errno, error.strerror, str(path)) from error
+        raise
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise

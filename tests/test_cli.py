@@ -115,7 +115,10 @@ def test_params_file_is_checked(tmp_path, capsys):
 def test_evaluate_json_reports_speeds_and_summary(capsys, tmp_path):
     params = tmp_path / "p.npy"
     np.save(params, np.full((4, 18), 0.5))
-    out = _json(capsys, ["evaluate", "spider", "--params", str(params), "--seconds", "1", "--json"])
+    assert main(["evaluate", "spider", "--params", str(params), "--seconds", "1", "--json"]) == 0
+    printed = capsys.readouterr()
+    assert "spider: compiling the MJX trial and running 4 controllers" in printed.err
+    out = json.loads(printed.out)
     assert len(out["speeds"]) == 4 and out["summary"]["n"] == 4
     assert out["summary"]["unstable"] == 0
     assert out["summary"]["max"] < 0.2  # zero weights: the robot stands still

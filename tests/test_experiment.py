@@ -5,6 +5,7 @@ interrupted run and of storage faults. A deterministic stand-in for the engine k
 import errno
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -224,7 +225,7 @@ def _failing_writes(monkeypatch, after: int, error: int):
 
         def half(file):
             file.write(b"PAR1")
-            raise OSError(error, os.strerror(error), str(path))
+            raise OSError(error, os.strerror(error))  # as write() raises it: no file name
 
         return real(path, half)
 
@@ -240,7 +241,8 @@ def test_a_full_or_read_only_disk_is_one_line_and_leaves_a_consistent_directory(
     _failing_writes(monkeypatch, after, error)
     assert cli.main(["run", str(toml), "--out", str(out), "--quiet"]) == cli.EXIT_STORAGE
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and os.strerror(error) in err[0] and "rerun to resume" in err[0]
+    assert len(err) == 1 and "rerun to resume" in err[0]
+    assert f"{out}{os.sep}" in err[0] and f": {os.strerror(error)};" in err[0]  # names the file
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]  # no temporary left
     if (out / experiment.CHECKPOINT).exists():  # what is there is what the checkpoint counts
         check = json.loads((out / experiment.CHECKPOINT).read_text())
@@ -284,3 +286,21 @@ def test_git_commit_of_a_clone_the_run_started_in(tmp_path):
     installed.mkdir(parents=True)
     assert experiment._git_commit(installed, clone / "lsevo") == head.stdout.strip()
     assert experiment._git_commit(installed, tmp_path / "site-packages") is None
+
+
+def test_the_real_engine_repairs_a_truncated_part_to_the_uninterrupted_rows(tmp_path):
+    tiny = tmp_path / "tiny.toml"
+    tiny.write_text(TOML.replace("repetitions = 2", "repetitions = 1").replace("1.0", "0.25"))
+    whole, damaged = tmp_path / "whole", tmp_path / "damaged"
+
+    def lsevo_run(out):
+        command = [sys.executable, "-m", "lsevo.cli", "run", str(tiny), "--out", str(out)]
+        return subprocess.run([*command, "--quiet"], capture_output=True, text=True, timeout=900)
+
+    assert lsevo_run(whole).returncode == 0
+    shutil.copytree(whole, damaged)
+    part = sorted((damaged / results.EVALUATIONS).glob("tick-*.parquet"))[1]
+    part.write_bytes(part.read_bytes()[:100])
+    repaired = lsevo_run(damaged)
+    assert repaired.returncode == 0 and f"{part}: not a readable Parquet file" in repaired.stderr
+    pd.testing.assert_frame_equal(_rows(damaged), _rows(whole))
