@@ -33,7 +33,7 @@ from lsevo.plots import (
     plot_landscapes,
     plot_learning_curves,
 )
-from lsevo.results import experiment
+from lsevo.results import atomic_write, experiment
 
 TITLE = "lsevo report"
 FIGURES = "figures"
@@ -699,9 +699,12 @@ def write(
 ) -> list[Path]:
     """Write report.md, index.html, summary.json and figures/*.png into `out`; their paths.
 
-    ValueError for bad results (see `lsevo.measures.runs`) or an unknown pair of traits.
+    ValueError for bad results (see `lsevo.measures.runs`), an unknown pair of traits or an
+    `out` that is a file. Every file is written atomically (`lsevo.results.atomic_write`).
     """
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out} is a file, not a report directory; use another --out")
     analysis = analyse(results, manifest, [str(source) for source in sources])
     traits = plane(analysis.experiment["robots"], axes)
     out.mkdir(parents=True, exist_ok=True)
@@ -714,6 +717,6 @@ def write(
         "summary.json": json.dumps(summary(report), indent=1, allow_nan=False) + "\n",
     }
     for name, text in texts.items():
-        (out / name).write_text(text, encoding="utf-8")
+        atomic_write(out / name, lambda file, text=text: file.write(text.encode("utf-8")))
     figures = [out / plot.path for plot in plots.values() if plot.path]
     return [out / name for name in texts] + figures

@@ -248,3 +248,11 @@ def test_the_readme_documents_every_exit_status():
     section = readme.split("### Exit statuses")[1].split("\n## ")[0]
     rows = [line.split("|")[1].strip() for line in section.splitlines() if line.startswith("| ")]
     assert {int(row) for row in rows if row.isdigit()} == set(EXIT)
+
+
+def test_report_into_a_file_is_a_usage_error(tmp_path, capsys):
+    out, _ = _results_dir(tmp_path)
+    target = tmp_path / "taken"
+    target.write_text("mine")
+    err = _one_line_error(capsys, ["report", str(out), "--out", str(target)])
+    assert f"{target} is a file, not a report directory" in err and target.read_text() == "mine"
