@@ -17,6 +17,7 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 
@@ -58,26 +59,23 @@ def seconds(text: str) -> float:
     return value
 
 
-def count(text: str) -> int:
-    """An argparse type: a positive integer."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
-    return value
+def at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= `minimum`."""
+
+    def integer(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            limit = "must not be negative" if minimum == 0 else f"must be at least {minimum}"
+            raise argparse.ArgumentTypeError(f"{text!r} {limit}")
+        return value
+
+    return integer
 
 
-def natural(text: str) -> int:
-    """An argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must not be negative")
-    return value
+count, natural = at_least(1), at_least(0)
 
 
 def version() -> str:
@@ -158,7 +156,8 @@ def load_params(path: str, num_params: int) -> np.ndarray:
                 data = np.loadtxt(file, ndmin=2)
             params = np.atleast_2d(np.asarray(data, dtype=np.float64))
     except (OSError, EOFError, ValueError, KeyError, TypeError, RecursionError) as e:
-        reason = f"no 'params' key {e}" if isinstance(e, KeyError) else str(e).splitlines()[0]
+        lines = str(e).splitlines() or [type(e).__name__]
+        reason = f"no 'params' key {e}" if isinstance(e, KeyError) else lines[0]
         raise UsageError(f"cannot read parameters from {path}: {reason}") from e
     if params.size == 0:
         raise UsageError(f"{path}: holds no parameters (expected rows of {num_params})")
