@@ -197,9 +197,12 @@ def open_directory(
 @contextlib.contextmanager
 def locked(out: Path) -> Iterator[None]:
     """Hold DIR/.lock while writing DIR; ExperimentError naming the holder if another process
-    holds it. The lock is an flock, which the system drops when its process ends (SIGKILL too)."""
+    holds it. The lock is an flock, which the system drops when its process ends (SIGKILL too).
+    A DIR left without a manifest (refused) keeps no lock file, nor is it left behind if this
+    call made it."""
     if out.exists() and not out.is_dir():
         raise ExperimentError(f"{out} is a file, not a results directory; use another --out")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     path = out / LOCK
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -211,10 +214,18 @@ def locked(out: Path) -> Iterator[None]:
             raise ExperimentError(
                 f"{out} is in use by {holder}; wait for it to end or stop it, or use another --out"
             ) from None
-        since = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since {since}\n".encode(), 0)
-        yield
+        try:
+            since = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            os.ftruncate(fd, 0)
+            note = f"pid {os.getpid()} on {socket.gethostname()} since {since}\n"
+            os.pwrite(fd, note.encode(), 0)
+            yield
+        finally:
+            if not (out / results.MANIFEST).exists():  # refused before writing anything
+                path.unlink(missing_ok=True)
+                if created:
+                    with contextlib.suppress(OSError):
+                        out.rmdir()
     finally:
         os.close(fd)  # releases the flock
 

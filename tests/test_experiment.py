@@ -304,3 +304,12 @@ def test_the_real_engine_repairs_a_truncated_part_to_the_uninterrupted_rows(tmp_
     repaired = lsevo_run(damaged)
     assert repaired.returncode == 0 and f"{part}: not a readable Parquet file" in repaired.stderr
     pd.testing.assert_frame_equal(_rows(damaged), _rows(whole))
+
+
+def test_a_refused_directory_is_left_as_it_was(fake, toml, tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    assert cli.main(["run", str(toml), "--out", str(mine)]) == cli.EXIT_USAGE
+    assert "is not empty and has no manifest.json" in capsys.readouterr().err
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"]  # no lock file left in it
