@@ -424,7 +424,7 @@ def cmd_suite_select(args: argparse.Namespace) -> None:
 
 def parser() -> argparse.ArgumentParser:
     """The `lsevo` argument parser; its mistakes raise UsageError."""
-    statuses = "; ".join(f"{code} {meaning}" for code, meaning in EXIT.items())
+    statuses = " | ".join(f"{code} {meaning}" for code, meaning in EXIT.items())
     p = _Parser(
         prog="lsevo",
         description="Lifetime learning for modular robots.",
