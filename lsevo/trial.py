@@ -127,7 +127,9 @@ def rollout(
         return (data, cpg.rk4_step(m, s, cfg.control_period), setpoint, finite), None
 
     n = wiring.hinge_mask.shape[0]
-    init = (data0, cpg.initial_state(n, params.dtype), jnp.zeros(n, params.dtype), jnp.array(True))
+    # a poisoned controller is unstable on every simulator (Warp clamps a NaN control to range)
+    finite = jnp.isfinite(params).all()
+    init = (data0, cpg.initial_state(n, params.dtype), jnp.zeros(n, params.dtype), finite)
     (data, _, _, finite), _ = jax.lax.scan(period, init, None, length=periods)
     finite &= ~backend.overflowed(data)
     speed = planar_speed(data.qpos, data0.qpos, periods * cfg.control_period)
@@ -223,11 +225,21 @@ def reset_state(model: mujoco.MjModel) -> np.ndarray:
     return state
 
 
-def speed_c(state0: np.ndarray, final: np.ndarray, steps: int, cfg: SimConfig) -> float:
+def speed_c(
+    state0: np.ndarray,
+    final: np.ndarray,
+    steps: int,
+    cfg: SimConfig,
+    controls: np.ndarray | None = None,
+) -> float:
     """Speed (cm/s) of a MuJoCo C trial from its first and last full-physics states; NaN if
-    the state is not finite or MuJoCo reset the simulation on the way (its clock restarted)."""
+    the state is not finite, MuJoCo reset the simulation on the way (its clock restarted), or
+    a control was not finite (MuJoCo zeroes it and goes on; a poisoned controller is unstable
+    on every simulator)."""
     seconds = steps * cfg.timestep
     if not np.isfinite(final).all() or abs(final[0] - state0[0] - seconds) > cfg.timestep / 2:
+        return float("nan")
+    if controls is not None and not np.isfinite(controls).all():
         return float("nan")
     # Full-physics state: time, then qpos (free joint first: x, y, z, quaternion, hinges).
     return float(100.0 * np.linalg.norm(final[1:3] - state0[1:3]) / seconds)
@@ -251,7 +263,7 @@ def speeds_c_many(
         datas = local.__dict__.setdefault("datas", {})
         data = datas.setdefault(id(model), mujoco.MjData(model))
         state, _ = mj_rollout.rollout(model, data, state0[None], controls[None], nstep=steps)
-        out[k][i] = speed_c(state0, state[0, -1], steps, cfg)
+        out[k][i] = speed_c(state0, state[0, -1], steps, cfg, controls)
 
     threads = max(1, min(threads or os.cpu_count() or 1, sum(len(p) for _, _, p in jobs)))
     pending: deque[list[Future]] = deque()
@@ -294,10 +306,11 @@ def rollout_c(
     _check_params(params, net)
     periods = num_periods(seconds, cfg)
     model = mj_model(body, cfg)
-    states = step_c(model, batch_setpoints(net, cfg, periods, params), threads)
+    controls = batch_setpoints(net, cfg, periods, params)
+    states = step_c(model, controls, threads)
     steps = states.shape[1] - 1
     speeds = np.array(
-        [speed_c(states[i, 0], states[i, -1], steps, cfg) for i in range(len(states))]
+        [speed_c(s[0], s[-1], steps, cfg, u) for s, u in zip(states, controls, strict=True)]
     )
     return states, speeds
 

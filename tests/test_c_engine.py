@@ -205,3 +205,11 @@ def test_a_c_run_resumed_after_sigkill_equals_an_uninterrupted_one(tmp_path):
     resumed = run(tmp_path / "killed")
     assert resumed.wait(timeout=600) == 0, resumed.stderr.read()
     pd.testing.assert_frame_equal(rows(tmp_path / "killed"), rows(tmp_path / "whole"))
+
+
+def test_a_poisoned_controller_is_unstable_in_mujoco_c():
+    body = robots.load("spider")
+    params = np.array(jax.random.uniform(jax.random.key(8), (2, 18)), np.float32)
+    params[1, 3] = np.nan
+    speeds = speeds_c(body, params, C, 0.5)
+    assert np.isfinite(speeds[0]) and np.isnan(speeds[1])

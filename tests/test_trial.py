@@ -1,4 +1,5 @@
-"""A short trial on MJX-JAX (CPU) against MuJoCo's C simulator, invariants and bad input."""
+"""A short trial on MJX-JAX and MJX-Warp (CPU) against MuJoCo's C simulator, invariants and
+bad input."""
 
 import jax
 import numpy as np
@@ -13,9 +14,11 @@ SECONDS = 1.0  # short: an MJX rollout compiles in tens of seconds on a CPU
 MJX = SimConfig(impl="jax")  # "auto" is MuJoCo C on a CPU
 
 
-@pytest.fixture(scope="module")
-def spider_trial():
-    return make_trial(robots.load("spider"), MJX, SECONDS)
+@pytest.fixture(scope="module", params=["jax", "warp"])
+def spider_trial(request):
+    if request.param == "warp":
+        pytest.importorskip("warp")
+    return make_trial(robots.load("spider"), MJX.replace(impl=request.param), SECONDS)
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +34,9 @@ def speeds(spider_trial, batch):
     return np.asarray(spider_trial(batch))
 
 
-def test_trial_matches_mujoco_c_with_the_same_settings(speeds, batch):
+def test_trial_matches_mujoco_c_with_the_same_settings(spider_trial, speeds, batch):
+    if spider_trial.cfg.impl == "warp":  # 4 Newton iterations: up to 30 % apart per trial here
+        pytest.skip("Warp against MuJoCo C: tests/test_warp.py, with a converged solver")
     ok = np.isfinite(batch).all(axis=1)
     c = speeds_c(robots.load("spider"), batch[ok], SimConfig(), SECONDS)
     # float32 MJX against float64 C: contact dynamics amplify rounding (gait speed is chaotic,
