@@ -264,7 +264,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.distributed:
         start_distributed(args)
     try:
-        cfg = config.load(args.config)
+        chunk = {"robots": args.robots, "repetitions": args.repetitions}
+        cfg = config.load(args.config, {k: v for k, v in chunk.items() if v is not None})
         done = experiment.run(cfg, args.out, show_progress=not args.quiet)
     except (config.ConfigError, experiment.ExperimentError) as e:
         raise UsageError(str(e)) from e
@@ -467,6 +468,15 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("config", help="experiment TOML, e.g. experiments/quick.toml")
     run.add_argument("--out", required=True, metavar="DIR", help="results directory")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--robots",
+        type=lambda text: [name.strip() for name in text.split(",") if name.strip()],
+        metavar="A,B",
+        help="run only these robots of the config (a chunk: `lsevo report` joins chunks)",
+    )
+    run.add_argument(
+        "--repetitions", type=int, metavar="N", help="in place of the config's repetitions"
+    )
     dist = run.add_argument_group("several hosts (docs/scaling.md)")
     dist.add_argument(
         "--distributed", action="store_true", help="one process per host, jax.distributed"

@@ -328,6 +328,12 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not UTF-8 text ({e.reason} at byte {e.start})") from e
 
 
-def load(path: str | Path) -> ExperimentConfig:
-    """Read and check an experiment TOML file."""
-    return from_dict(read_toml(path), str(path))
+def load(path: str | Path, experiment: dict[str, Any] | None = None) -> ExperimentConfig:
+    """Read and check an experiment TOML file; `experiment` overrides keys of its
+    [experiment] section (a chunk of a protocol: some robots, fewer repetitions)."""
+    data = read_toml(path)
+    if experiment:
+        if not isinstance(data.get("experiment", {}), dict):
+            raise ConfigError(f"{path}: [experiment] is not a table")
+        data["experiment"] = {**data.get("experiment", {}), **experiment}
+    return from_dict(data, str(path))
