@@ -191,15 +191,17 @@ def summary(speeds: np.ndarray) -> dict:
 def cmd_evaluate(args: argparse.Namespace) -> None:
     import jax
 
+    from lsevo import backend
     from lsevo.model import SimConfig
     from lsevo.trial import make_trial, num_periods
 
     name, body = _resolve(args.body)
     net = cpg.network(body, args.neighbours)
-    cfg = SimConfig()
     try:
+        cfg = backend.resolved(SimConfig(impl=args.impl))
+        backend.check_available(cfg.impl)
         num_periods(args.seconds, cfg)
-    except ValueError as e:
+    except (ValueError, RuntimeError) as e:
         raise UsageError(str(e)) from e
     if args.params:
         params = load_params(args.params, net.num_params)
@@ -207,9 +209,11 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
         params = np.asarray(
             jax.random.uniform(jax.random.key(args.seed), (args.random, net.num_params))
         )
+    what = {"c": "MuJoCo C", "jax": "MJX", "warp": "MJX on MuJoCo Warp"}[cfg.impl]
+    compiling = "" if cfg.impl == "c" else " (compiling takes 15 to 40 s on a CPU)"
     print(
-        f"{name}: compiling the MJX trial and running {len(params)} controllers for "
-        f"{args.seconds:g} s (compiling takes 15 to 40 s on a CPU) ...",
+        f"{name}: compiling the {what} trial and running {len(params)} controllers for "
+        f"{args.seconds:g} s{compiling} ...",
         file=sys.stderr,
         flush=True,
     )
@@ -223,6 +227,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
         "speeds": speed_list,
         "summary": summary(speeds),
         "wall_s": wall,
+        "impl": cfg.impl,
     }
     if args.json:
         print(json.dumps(result, indent=1))
@@ -456,6 +461,11 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--seconds", type=seconds, default=60.0, help="trial length (default 60)")
     e.add_argument("--seed", type=natural, default=0, help="for --random (default 0)")
     e.add_argument("--json", action="store_true")
+    e.add_argument(
+        "--impl",
+        default="auto",
+        help="simulator: c (MuJoCo C), jax (MJX), warp (MJX on MuJoCo Warp); auto: C on a CPU",
+    )
     e.set_defaults(func=cmd_evaluate)
     run = sub.add_parser(
         "run",

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# The paper's study (issue 29) in resumable chunks: one results directory per preset, repetition
+# count and group of robots, docs/reproduction/PRESET/rREPS-ROBOTS/, each small enough to carry
+# to a GPU machine and back. Every call walks the chunks in order and runs (or resumes) the first
+# ones that are not finished, for at most MINUTES minutes in all (then SIGINT: the run stops after
+# its tick and resumes next call), so one command advances the study whenever a machine is at hand.
+#
+#   experiments/reproduce.sh [PRESET ...]        presets: paper (default), paper-code
+#   REPS=30 MINUTES=9 CHUNKS="snake spider ..." experiments/reproduce.sh paper paper-code
+#
+# REPS (default 30) is the repetitions of every chunk; fewer make a reduced slice, named so in
+# its directory. CHUNKS (default: the paper's three named robots alone, then the other 17 suite
+# robots in groups) are comma-joined robot groups. Then `lsevo report` over a preset's chunk
+# directories of one REPS is the experiment's report:
+#   lsevo report docs/reproduction/paper/r30-* --out docs/reproduction/paper/report-r30
+# Exit status: 0 when every chunk is finished, 130 when time ran out first, else lsevo's.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+reps=${REPS:-30}
+minutes=${MINUTES:-0}  # 0: no limit
+chunks=${CHUNKS:-"snake spider pentapod insect,gecko,penguin babya,babyb,blokky,garrix \
+linkin,longleg,queen,salamander squarish,stingray,tinlicker,turtle ww,zappa"}
+presets=("${@:-paper}")
+start=$(date +%s)
+for preset in "${presets[@]}"; do
+  for robots in $chunks; do
+    out="docs/reproduction/$preset/r$reps-${robots//,/-}"
+    limit=()
+    if [ "$minutes" -gt 0 ]; then
+      left=$((minutes * 60 - ($(date +%s) - start)))
+      [ "$left" -gt 10 ] || { echo "reproduce: time is up before $out" >&2; exit 130; }
+      limit=(timeout --signal=INT --kill-after=120 "$left")
+    fi
+    echo "reproduce: $out" >&2
+    "${limit[@]}" lsevo run "experiments/$preset.toml" --out "$out" --robots "$robots" \
+      --repetitions "$reps"
+    status=$?
+    [ "$status" -eq 0 ] || exit "$status"
+  done
+done
