@@ -117,8 +117,9 @@ def test_evaluate_json_reports_speeds_and_summary(capsys, tmp_path):
     np.save(params, np.full((4, 18), 0.5))
     assert main(["evaluate", "spider", "--params", str(params), "--seconds", "1", "--json"]) == 0
     printed = capsys.readouterr()
-    assert "spider: compiling the MJX trial and running 4 controllers" in printed.err
+    assert "spider: compiling the MuJoCo C trial and running 4 controllers" in printed.err
     out = json.loads(printed.out)
+    assert out["impl"] == "c"  # "auto" on a CPU
     assert len(out["speeds"]) == 4 and out["summary"]["n"] == 4
     assert out["summary"]["unstable"] == 0
     assert out["summary"]["max"] < 0.2  # zero weights: the robot stands still
@@ -207,6 +208,14 @@ def _one_line_error(capsys, argv, status=2):
 )
 def test_argument_mistakes_are_one_line_with_status_2(capsys, argv, message):
     assert message in _one_line_error(capsys, argv)
+
+
+def test_evaluate_names_its_simulator_and_refuses_an_unknown_one(capsys):
+    err = _one_line_error(capsys, ["evaluate", "spider", "--random", "1", "--impl", "mjx"])
+    assert "impl must be one of 'auto', 'jax', 'warp', 'c'" in err
+    argv = ["evaluate", "spider", "--random", "2", "--seconds", "0.5", "--json"]
+    assert main([*argv, "--impl", "jax"]) == 0
+    assert json.loads(capsys.readouterr().out)["impl"] == "jax"
 
 
 def test_version_and_exit_statuses_in_help(capsys):
