@@ -232,6 +232,23 @@ def is_key(x: Any) -> bool:
     return hasattr(x, "dtype") and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
 
 
+def typed_key(key: Any) -> jax.Array:
+    """`key` as typed PRNG keys: typed ones as they are, raw uint32 key data (the legacy
+    jax.random.PRNGKey, or a stack of them) wrapped; TypeError for anything else."""
+    dtype = getattr(key, "dtype", None)
+    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
+        return key
+    if dtype == np.uint32:
+        try:
+            return jax.random.wrap_key_data(key)
+        except (TypeError, ValueError):
+            pass
+    raise TypeError(
+        "key must be a PRNG key (jax.random.key or jax.random.PRNGKey) or an array of them, "
+        f"got {type(key).__name__} {getattr(key, 'shape', '')}"
+    )
+
+
 _BARRIER_TIMEOUT_MS = 3_600_000  # an hour: a slow host's compile must not fail the others
 _barriers = itertools.count()
 
@@ -379,6 +396,7 @@ class Engine:
             run_keys = [run_key(cfg.seed, run) for run in self.runs]
         if len(run_keys) != len(self.runs):
             raise ValueError(f"got {len(run_keys)} keys for {len(self.runs)} runs")
+        run_keys = [typed_key(k) for k in run_keys]
         self._keys = [jnp.stack([run_keys[i] for i in g.runs]) for g in self.groups]
         self.mesh = Mesh(np.array(jax.devices()), ("runs",))
         self._sim_args = cache(self._place_args)  # per (batch, lanes): MJX's arguments

@@ -34,7 +34,7 @@ from lsevo.batch import Layout
 from lsevo.body import Module, hinge_paths, validate
 from lsevo.body import format as notation
 from lsevo.config import ExperimentConfig
-from lsevo.engine import Engine
+from lsevo.engine import Engine, typed_key
 
 Parent = tuple[Module, Any]  # (parent body, its parameter vector in [0, 1]^d)
 
@@ -81,23 +81,6 @@ def inherit(parent: Module, params: Any, child: Module, rule: cpg.Rule = "within
         elif (b, a) in pair:
             out[child_net.num_hinges + k] = 1.0 - params[pair[(b, a)]]
     return out
-
-
-def typed_key(key: Any) -> jax.Array:
-    """`key` as typed PRNG keys: typed ones as they are, raw uint32 key data (the legacy
-    jax.random.PRNGKey, or a stack of them) wrapped; TypeError for anything else."""
-    dtype = getattr(key, "dtype", None)
-    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
-        return key
-    if dtype == np.uint32:
-        try:
-            return jax.random.wrap_key_data(key)
-        except (TypeError, ValueError):
-            pass
-    raise TypeError(
-        "key must be a PRNG key (jax.random.key or jax.random.PRNGKey) or an array of them, "
-        f"got {type(key).__name__} {getattr(key, 'shape', '')}"
-    )
 
 
 def body_keys(key: jax.Array, bodies: Sequence[Module]) -> list[jax.Array]:

@@ -26,6 +26,7 @@ import pandas as pd
 from lsevo import measures, stats
 from lsevo.landscape import AXES, SIGMA, Scale, robot_traits, scale_traits
 from lsevo.plots import (
+    MIN_ROBOTS,
     UNIT,
     band_note,
     learner_label,
@@ -344,7 +345,10 @@ def draw(analysis: Analysis, traits: Traits, out: Path) -> dict[str, Plot]:
         return {**plots, "landscape": Plot(captions["landscape"], note=traits.note)}
     landscape_file = f"{FIGURES}/landscape_{x}_{y}.png"
     plot_landscapes(analysis.robots, traits.table, out / landscape_file, traits.axes, traits.scale)
-    return {**plots, "landscape": Plot(captions["landscape"], landscape_file, traits.note)}
+    caption = captions["landscape"]
+    if len(traits.table) < MIN_ROBOTS:  # what plot_landscapes draws then: the robots alone
+        caption = f"The robots' MBF at their {x} × {y}, per learner (no landscape: too few robots)"
+    return {**plots, "landscape": Plot(caption, landscape_file, traits.note)}
 
 
 @dataclass(frozen=True)

@@ -213,3 +213,17 @@ def test_a_poisoned_controller_is_unstable_in_mujoco_c():
     params[1, 3] = np.nan
     speeds = speeds_c(body, params, C, 0.5)
     assert np.isfinite(speeds[0]) and np.isnan(speeds[1])
+
+
+def test_the_engine_takes_legacy_keys_as_typed_ones(tmp_path):
+    path = tmp_path / "keys.toml"
+    path.write_text(TICKS)
+    cfg = config.load(path)
+    runs = len(cfg.learners) * len(cfg.robots) * cfg.repetitions
+    legacy = [jax.random.PRNGKey(i) for i in range(runs)]
+    typed = [jax.random.wrap_key_data(k) for k in legacy]
+    frames = []
+    for keys in (legacy, typed):
+        engine = Engine(cfg, run_keys=keys)
+        frames.append(engine.tick(engine.init(), 0)[1])
+    np.testing.assert_array_equal(frames[0].fitness, frames[1].fitness)
