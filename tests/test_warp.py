@@ -136,3 +136,18 @@ def test_the_engine_runs_on_warp(tmp_path, pair):
     expected = batch_trial(engine.sims[0], engine.sim, engine.periods)(slots, params)
     np.testing.assert_array_equal(frame.fitness.to_numpy(), np.asarray(expected, np.float64))
     assert np.isfinite(frame.fitness).all() and set(frame.robot) == {"spider", "gecko"}
+
+
+def test_a_padded_warp_batch_follows_each_robots_unpadded_model():
+    # as tests/test_batch.py checks the JAX batches: three small bodies padded into one union
+    texts = ["core{front: H[B]}", "core{left: H(90)[H], right: B}", "core{back: H[B], front: H}"]
+    bodies = [parse(t) for t in texts]
+    sim = sim_batch(texts, bodies, WARP)
+    slots = np.array([0, 1, 2, 0, 1, 2])
+    params = np.asarray(jax.random.uniform(jax.random.key(5), (6, sim.max_params)), np.float32)
+    speeds = np.asarray(batch_trial(sim, WARP, num_periods(SECONDS, WARP))(slots, params))
+    for r, body in enumerate(bodies):
+        d = cpg.network(body).num_params
+        own = np.asarray(make_trial(body, WARP, SECONDS)(params[slots == r, :d]))
+        np.testing.assert_allclose(speeds[slots == r], own, rtol=1e-3, atol=1e-4)
+    assert speeds.max() > 0.5  # and the trials are not all standing still
