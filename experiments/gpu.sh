@@ -11,7 +11,8 @@
 #     bash experiments/gpu.sh "$OUT" warp
 # engines: MuJoCo C on every core of the host beside MJX-JAX (spider, and the padded suite);
 # warp: MJX-Warp beside MJX-JAX, the spider and the padded suite at BO's to saturated lane
-# counts (bench_trial --impl), then Warp's fidelity row (LIMIT_warp_fidelity, default 0: off).
+# counts (bench_trial --impl), then Warp's fidelity row (LIMIT_warp_fidelity, default 0: off);
+# warp_paper (a third call, Warp installed): bench_paper's slice and bound on Warp.
 # Stages (default: paper, 560 s of a device call's 600; measured on an H200 2026-12-15:
 # learners and the default trial rows, docs/performance.md): paper (bench_paper: the
 # protocol's slice, the physics bound, the CPU baseline; the tick schedule is read from
@@ -65,6 +66,10 @@ for s in "${stages[@]}"; do
       [ "${LIMIT_warp_fidelity:-0}" -gt 0 ] && stage warp_fidelity 0 python3 experiments/fidelity.py \
         settings --engine mjx --try 'impl = "warp"' --robots "${FIDELITY_ROBOTS:-spider,gecko,snake}" \
         docs/fidelity-c-60s-controllers.json docs/fidelity-c-60s.json --out "$dest/fidelity_warp.json" ;;
+    warp_paper)  # after `warp` (Warp installed): the protocol's slice and bound on Warp
+      stage warp_paper 560 python3 experiments/bench_paper.py --impl warp --repetitions 1 \
+        --budget 55 --trial-seconds 5 --max-waste inf --bound-lanes 1024,8192 --bound-seconds 1 \
+        --schedule experiments/paper-schedule.json --out "$dest/bench_paper_warp.json" ;;
     trial) stage trial 200 python3 experiments/bench_trial.py --batches 256,4096 --seconds 10 \
       --c-trials 64 --setting 'integrator = "RK4"' --out "$dest/bench_trial.json" ;;
     learners) stage learners 120 python3 experiments/bench_learners.py --repeats 3 \
