@@ -399,14 +399,14 @@ class Engine:
         run_keys = [typed_key(k) for k in run_keys]
         self._keys = [jnp.stack([run_keys[i] for i in g.runs]) for g in self.groups]
         self.mesh = Mesh(np.array(jax.devices()), ("runs",))
-        self._sim_args = cache(self._place_args)  # per (batch, lanes): MJX's arguments
+        self._sim_args = cache(self._place_args)  # per (batch, Warp's lanes): MJX's arguments
         self.ask = jax.jit(self._ask_all)
         self._scatter_tell = jax.jit(self._told)  # traced anew where other batches ran
         self._gather: dict[tuple[int, ...], Any] = {}  # the jitted _lanes per lane counts
         self._compiled: dict[Any, Any] = {}  # executables per call signature (jax.distributed)
 
     def _place_args(self, s: int, lanes: int) -> tuple[Any, ...]:
-        """Padded batch s's simulation arguments for `lanes` lanes, on every device."""
+        """Padded batch s's simulation arguments (Warp: for `lanes` lanes), on every device."""
         replicated = NamedSharding(self.mesh, P())
         return jax.tree.map(lambda x: _put(x, replicated), self.sims[s].args(lanes))
 
@@ -565,7 +565,8 @@ class Engine:
             )
             return jnp.asarray(speeds)
         simulate = simulator(self.sim, self.periods)
-        return self._synced(simulate, *self._sim_args(s, len(slots)), slots, params)
+        lanes = len(slots) if self.sim.impl == "warp" else 0  # only Warp's data is per lanes
+        return self._synced(simulate, *self._sim_args(s, lanes), slots, params)
 
     def _rows(self, used, xs, masks, fitness) -> pd.DataFrame:
         frames = []
