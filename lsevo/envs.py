@@ -16,6 +16,10 @@ is deterministic) and last `seconds` (brax's episode wrapper ends them). A state
 non-finite is frozen at its last finite value for the rest of the episode (reward 0), and
 the episode's speed is NaN, as for an unstable trial.
 
+The physics is MJX-JAX, Brax's "mjx" pipeline: SimConfig.impl "auto" and "jax" run it; "c"
+(no JAX stepping for Brax to vmap) and "warp" (Warp's reset data is sized per batch of worlds,
+which Brax's vmapped reset does not do) are refused.
+
 Needs brax (`pip install lsevo[rl]`); of lsevo, only `lsevo.ppo` imports this module.
 """
 
@@ -50,6 +54,9 @@ class RobotEnv(PipelineEnv):
     """
 
     def __init__(self, body: Module, cfg: SimConfig = SimConfig(), seconds: float = 60.0):
+        if cfg.impl not in ("auto", "jax"):
+            raise ValueError(f"RobotEnv steps MJX-JAX (Brax's pipeline), not impl {cfg.impl!r}")
+        cfg = cfg.replace(impl="jax")
         self.model = mj_model(body, cfg)
         super().__init__(sys=mjx.put_model(self.model), backend="mjx", n_frames=cfg.substeps)
         self.cfg = cfg

@@ -67,3 +67,9 @@ def test_sizes_and_a_deterministic_reset():
     assert env.action_size == 2 and env.observation_size == 3 * 2 + 12
     np.testing.assert_array_equal(first.obs, second.obs)
     assert env.periods == 8 and env.dt == pytest.approx(0.125)
+
+
+def test_the_env_refuses_simulators_brax_cannot_step():
+    for impl in ("c", "warp"):
+        with pytest.raises(ValueError, match="RobotEnv steps MJX-JAX"):
+            RobotEnv(BODY, SimConfig(impl=impl), SECONDS)
