@@ -16,13 +16,14 @@ checked against fidelity):
 (no GPU needed): it measures what the settings cost, apart from MJX.
 
 Controllers per robot: `--random` uniform random ones, plus the `--good` fastest of
-`--candidates` random ones (a quick random search on MJX), plus `--learned` "learned" ones: the
-fastest distinct controllers of a short RevDE learning run of `--learn-budget` trials under the
-fast settings (gaits at the speeds learning reaches, not random search's 1 to 3 cm/s). Gait
-speed is chaotic, so the good and learned gaits are compared after a 1e-4 nudge of their
-parameters: selection noise then does not bias the MJX side (no winner's curse). The reference
-phase runs the same controllers in MuJoCo C under the reference settings and under lsevo's fast
-settings, and prints a Markdown table.
+`--candidates` random ones (a quick random search), plus `--learned` "learned" ones: the fastest
+distinct controllers of a short RevDE learning run of `--learn-budget` trials under the fast
+settings (gaits at the speeds learning reaches, not random search's 1 to 3 cm/s). The search,
+the learning run and the fast-settings trials all run on the selection's engine (MuJoCo C with
+`--engine c`, on `--threads` threads). Gait speed is chaotic, so the good and learned gaits are
+compared after a 1e-4 nudge of their parameters: selection noise then does not bias the fast
+side (no winner's curse). The reference phase runs the same controllers in MuJoCo C under the
+reference settings and under lsevo's fast settings, and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -37,21 +38,22 @@ import numpy as np
 from scipy import stats
 
 from lsevo import cpg, learners, results, robots
-from lsevo.cli import setting_label, simulation_setting
+from lsevo.cli import at_least, setting_label, simulation_setting
 from lsevo.config import sim_config
 from lsevo.model import REFERENCE, SimConfig
 from lsevo.trial import make_trial, speeds_c
 
 ROBOTS = "spider,gecko,snake,babya,insect,penguin"
+THREADS = "MuJoCo C's threads (default: one per core)"
 
 
-def _trial(body, cfg: SimConfig, seconds: float, engine: str):
+def _trial(body, cfg: SimConfig, seconds: float, engine: str, threads: int | None = None):
     """params -> speeds (cm/s, numpy) under `cfg`, on MJX (the default JAX device; MJX-JAX
-    unless cfg names "warp") or in MuJoCo C."""
+    unless cfg names "warp") or in MuJoCo C on `threads` threads (default: one per core)."""
     if engine == "mjx":
         trial = make_trial(body, cfg if cfg.impl == "warp" else cfg.replace(impl="jax"), seconds)
         return lambda p: np.asarray(trial(p), dtype=float)
-    return lambda p: speeds_c(body, p, cfg, seconds)
+    return lambda p: speeds_c(body, p, cfg, seconds, threads=threads)
 
 
 def learned(key: jax.Array, trial, d: int, budget: int, count: int) -> np.ndarray:
@@ -83,7 +85,8 @@ def run_select(args: argparse.Namespace) -> None:
     for name in args.robots.split(","):
         t0 = time.time()
         body = robots.load(name)
-        trial = _trial(body, SimConfig(), args.seconds, args.engine)
+        # the learning run below steps its trials on the same engine
+        trial = _trial(body, SimConfig(), args.seconds, args.engine, args.threads)
         d = cpg.network(body).num_params
         key, k_cand, k_nudge, k_fill = jax.random.split(key, 4)
         cand = np.asarray(jax.random.uniform(k_cand, (args.candidates, d)))
@@ -144,8 +147,8 @@ def run_reference(args: argparse.Namespace) -> None:
     for name, r in data["robots"].items():
         t0 = time.time()
         body, params = robots.load(name), np.asarray(r["params"])
-        ref = speeds_c(body, params, REFERENCE, data["seconds"])
-        fast_c = speeds_c(body, params, SimConfig(), data["seconds"])
+        ref = speeds_c(body, params, REFERENCE, data["seconds"], threads=args.threads)
+        fast_c = speeds_c(body, params, SimConfig(), data["seconds"], threads=args.threads)
         fast = np.asarray(r["fast"], dtype=float)
         good = np.asarray(r["kind"]) == "good"
         rows[name] = {
@@ -236,7 +239,8 @@ def run_settings(args: argparse.Namespace) -> None:
             params = np.asarray(chosen["params"])
             ref = np.asarray(reference["robots"][name]["reference"])
             t0 = time.perf_counter()
-            speeds = _trial(robots.load(name), cfg, selected["seconds"], args.engine)(params)
+            trial = _trial(robots.load(name), cfg, selected["seconds"], args.engine, args.threads)
+            speeds = trial(params)
             wall += time.perf_counter() - t0
             simulated += len(params) * selected["seconds"]
             rows[name] = _summary(ref, speeds) | {"speeds": speeds.tolist()}
@@ -293,10 +297,12 @@ def main() -> None:
     p.add_argument("--learn-budget", type=int, default=90, help="trials of that RevDE run")
     p.add_argument("--seconds", type=float, default=60.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=at_least(1), default=None, help=THREADS)
     p.add_argument("--out", required=True)
     p.set_defaults(func=run_select)
     p = sub.add_parser("reference", help="run the same controllers in MuJoCo C")
     p.add_argument("selected", help="output of the select phase")
+    p.add_argument("--threads", type=at_least(1), default=None, help=THREADS)
     p.add_argument("--out", required=True)
     p.set_defaults(func=run_reference)
     p = sub.add_parser("settings", help="other settings against the reference")
@@ -305,6 +311,7 @@ def main() -> None:
     p.add_argument("selected", help="output of the select phase")
     p.add_argument("reference", help="output of the reference phase on the same controllers")
     p.add_argument("--try", dest="settings", type=simulation_setting, action="append", default=[])
+    p.add_argument("--threads", type=at_least(1), default=None, help=THREADS)
     p.add_argument("--out", required=True)
     p.set_defaults(func=run_settings)
     args = parser.parse_args()

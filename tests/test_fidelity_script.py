@@ -1,5 +1,6 @@
 """Tests of experiments/fidelity.py's phases on a tiny selection (MuJoCo C, and MJX once)."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -109,3 +110,42 @@ def test_a_file_that_is_no_fidelity_output_is_named(measured, tmp_path):
         assert f"{broken}: not an output of fidelity.py" in done.stderr
     done = fidelity("reference", str(tmp_path / "missing.json"), "--out", str(tmp_path / "r"))
     assert done.returncode == 1 and "missing.json: not an output of fidelity.py" in done.stderr
+
+
+def test_learned_controllers_are_the_best_of_the_learning_run(tmp_path, monkeypatch):
+    """select --learned: the learned rows are the fastest distinct controllers that the learning
+    run tried (every trial it made recorded here), each nudged by about 1e-4."""
+    spec = importlib.util.spec_from_file_location("fidelity_script", SCRIPT)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    learned, runs = script.learned, []
+
+    def recorded(key, trial, d, budget, count):
+        tried = []
+
+        def recording(params):
+            speeds = trial(params)
+            tried.append((np.array(params), np.array(speeds)))
+            return speeds
+
+        best = learned(key, recording, d, budget, count)
+        runs.append((tried, best, budget))
+        return best
+
+    monkeypatch.setattr(script, "learned", recorded)
+    out = tmp_path / "sel.json"
+    args = ("select", "--engine", "c", "--robots", "spider", "--candidates", "1", "--random")
+    args += ("0", "--good", "0", "--learned", "3", "--learn-budget", "40", "--seconds", "0.5")
+    monkeypatch.setattr(sys, "argv", ["fidelity.py", *args, "--threads", "1", "--out", str(out)])
+    script.main()
+    [(tried, best, budget)] = runs
+    params = np.concatenate([p for p, _ in tried])
+    speeds = np.concatenate([s for _, s in tried])
+    assert len(params) == budget == 40
+    distinct, first = np.unique(params, axis=0, return_index=True)
+    top = np.argsort(-np.nan_to_num(speeds[first], nan=-np.inf))[:3]
+    np.testing.assert_array_equal(best, distinct[top])
+    spider = json.loads(out.read_text())["robots"]["spider"]
+    assert spider["kind"] == ["learned"] * 3
+    assert np.max(np.abs(np.asarray(spider["params"]) - best)) < 1e-3  # the nudge, no more
+    assert not np.array_equal(np.asarray(spider["params"]), best)
