@@ -9,9 +9,10 @@
 #   call 2 at once, carry [".warpB", ".gpu"]:
 #     bash .gpu/warp.sh install && export PYTHONPATH=/tmp/site:$PWD &&
 #     bash experiments/gpu.sh "$OUT" warp
-# warp.sh pack leaves 4 MB of a call's 64 MiB for the repository; the tracked tree is larger
-# since docs/reproduction/ holds study chunks (`git ls-files | xargs du -cb | tail -1`), so raise
-# that margin in .gpu/warp.sh's copy to the tree's size plus 1 MB before packing.
+# warp.sh pack leaves 4 MB of a call's 64 MiB for the repository, but the tracked tree is about
+# 8.5 MB since docs/reproduction/ holds study chunks (`git ls-files | xargs du -cb | tail -1`):
+# two calls then have room for the wheels, warp and the tree twice with under 1 MB to spare, so
+# split warp.so.xz over three calls (or shrink the chunks' part files) before the Warp pair.
 # engines: MuJoCo C on every core of the host beside MJX-JAX (spider, and the padded suite);
 # warp: MJX-Warp beside MJX-JAX, the spider and the padded suite at BO's to saturated lane
 # counts (bench_trial --impl), then Warp's fidelity row (LIMIT_warp_fidelity, default 0: off);
