@@ -532,11 +532,12 @@ def cmd_evolve_report(args: argparse.Namespace) -> None:
 
 def cmd_seal(args: argparse.Namespace) -> None:
     from lsevo.store import checkpoint, results
+    from lsevo.store.directory import Damage, locked
 
     for directory in map(Path, args.dirs):
         before = _bytes(directory)
         try:
-            with checkpoint.locked(directory):
+            with locked(directory):
                 if not (directory / checkpoint.CHECKPOINT).is_file():
                     raise UsageError(f"{directory}: no checkpoint.json: not a results directory")
                 parts = len(results.parts(directory))
@@ -545,7 +546,7 @@ def cmd_seal(args: argparse.Namespace) -> None:
         except checkpoint.Archived:
             print(f"{directory}: an archive already, {before / 1e6:.2f} MB")
             continue
-        except checkpoint.Damage as e:
+        except Damage as e:
             raise UsageError(f"{e}; rerun its `lsevo run` to repair it") from e
         except ValueError as e:  # ExperimentError (held by another run), ResultsError
             raise UsageError(str(e)) from e

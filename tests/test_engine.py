@@ -195,7 +195,7 @@ def test_a_directory_made_with_another_config_is_refused(tiny, uninterrupted, tm
     assert "different config" in err and "experiment.seed" in err and "Traceback" not in err
 
 
-def test_open_directory_creates_checks_and_tolerates_a_shard_beside_it(tmp_path, monkeypatch):
+def test_open_directory_creates_and_checks(tmp_path):
     cfg = config.from_dict({"experiment": MINIMAL})
     fresh = tmp_path / "fresh"
     runner.open_directory(cfg, fresh)
@@ -227,22 +227,6 @@ def test_open_directory_creates_checks_and_tolerates_a_shard_beside_it(tmp_path,
     older = made | {"physics": {k: v for k, v in made["physics"].items() if k != "start_yaw"}}
     results.write_manifest(fresh, {k: v for k, v in older.items() if k != "format_version"})
     runner.open_directory(cfg, fresh)  # format 1 without start_yaw: it ran as 0, the default
-    # A shard beside this process writes the manifest and its first part while this one
-    # lists the directory: the directory holds this experiment, so it is taken.
-    shared = tmp_path / "shared"
-    listing = Path.iterdir
-
-    def shard_writes_first(path):
-        if path == shared and not (shared / "manifest.json").exists():
-            results.write_manifest(shared, runner.manifest(cfg))
-            (shared / "evaluations").mkdir()
-        return listing(path)
-
-    shared.mkdir()
-    monkeypatch.setattr(Path, "iterdir", shard_writes_first)
-    runner.open_directory(cfg, shared)
-    with pytest.raises(runner.ExperimentError, match="experiment.seed"):
-        runner.open_directory(other, shared)
 
 
 @pytest.mark.parametrize(

@@ -24,7 +24,7 @@ from lsevo.experiment.runner import ExperimentError
 from lsevo.robots.body import parse, walk
 from lsevo.sim import cpg
 from lsevo.sim.union import Layout, grown
-from lsevo.store import checkpoint, generations
+from lsevo.store import directory, generations
 
 ROOT = Path(__file__).parent.parent
 QUICK = ROOT / "experiments" / "evolve_quick.toml"
@@ -217,7 +217,7 @@ def test_a_second_writer_is_refused_while_the_first_holds_the_directory(whole):
     out, _ = whole
     before, learn = timeless(out), FakeLearn()
     busy = pytest.raises(ExperimentError, match=f"in use by pid {os.getpid()} ")
-    with checkpoint.locked(out), busy:
+    with directory.locked(out), busy:
         evolve.run(config(), out, learn_fn=learn, log=print)
     assert timeless(out) == before and not learn.calls  # refused before anything ran
     assert evolve.run(config(), out, learn_fn=learn, log=print).complete  # released

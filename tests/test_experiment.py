@@ -17,7 +17,7 @@ import pytest
 from lsevo import cli
 from lsevo.experiment import config
 from lsevo.experiment import runner as experiment
-from lsevo.store import checkpoint, files, results
+from lsevo.store import checkpoint, directory, files, results
 
 TOML = """
 [experiment]
@@ -155,7 +155,7 @@ def test_every_kind_of_damage_is_named_and_repaired(
 
 def test_a_second_writer_is_refused_naming_the_holder(fake, toml, tmp_path, capsys):
     out = tmp_path / "busy"
-    with checkpoint.locked(out):
+    with directory.locked(out):
         assert cli.main(["run", str(toml), "--out", str(out), "--quiet"]) == cli.EXIT_USAGE
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"pid {os.getpid()} on " in err[0] and "in use by" in err[0]
@@ -170,7 +170,7 @@ def test_a_killed_holder_leaves_no_stuck_lock(tmp_path):
             sys.executable,
             "-c",
             "import sys, time; from pathlib import Path\n"
-            "from lsevo.store.checkpoint import locked\n"
+            "from lsevo.store.directory import locked\n"
             "with locked(Path(sys.argv[1])):\n print('held', flush=True); time.sleep(600)",
             str(out),
         ],
@@ -179,12 +179,12 @@ def test_a_killed_holder_leaves_no_stuck_lock(tmp_path):
     )
     assert holder.stdout.readline() == "held\n"
     busy = pytest.raises(experiment.ExperimentError, match=f"in use by pid {holder.pid} ")
-    with busy, checkpoint.locked(out):
+    with busy, directory.locked(out):
         pass
     holder.send_signal(signal.SIGKILL)
     holder.wait()
-    with checkpoint.locked(out):  # free again, the stale holder's note notwithstanding
-        assert (out / checkpoint.LOCK).read_text().startswith(f"pid {os.getpid()} ")
+    with directory.locked(out):  # free again, the stale holder's note notwithstanding
+        assert (out / directory.LOCK).read_text().startswith(f"pid {os.getpid()} ")
 
 
 def test_an_interrupted_run_exits_130_and_resumes_to_the_same_rows(

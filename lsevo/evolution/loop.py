@@ -67,7 +67,7 @@ from lsevo.robots.body import Module, parse
 from lsevo.robots.body import format as notation
 from lsevo.robots.traits import traits
 from lsevo.sim.union import Layout, grown
-from lsevo.store import checkpoint, generations
+from lsevo.store import directory, generations
 from lsevo.store.files import json_value
 
 MODES = ("darwinian", "lamarckian")
@@ -371,7 +371,7 @@ def run(
     until: int | None = None,
 ) -> Summary:
     """Start or resume the evolution `cfg` in `out`, holding its lock (ExperimentError while
-    another process holds it, lsevo.store.checkpoint.locked).
+    another process holds it, lsevo.store.directory.locked).
 
     With `max_minutes`, stop after the generation at which the next one (expected to take as
     long as the last) would end past that wall time; every call runs at least one generation.
@@ -380,7 +380,7 @@ def run(
     `learn_fn` stands in for lsevo.evolution.learn.learn (tests give a cheap one).
     """
     out = Path(out)
-    with checkpoint.locked(out):  # one writer at a time, as `lsevo run`
+    with directory.locked(out):  # one writer at a time, as `lsevo run`
         open_directory(cfg, out, generations.write_manifest)
         records = generations.read(out)
         born, alive = history(records)

@@ -6,16 +6,17 @@
     DIR/state-<tick>.npz           the learner states after that tick
     DIR/.lock                      held (flock) by the one process writing DIR; names it
 
-Every file is written atomically (temporary file, then rename) and checkpoint.json is written
-last, so it is the commit point: on resume, parts newer than the checkpoint (from a tick that
-was in flight when the process died) are deleted and their tick is run again with the same
-keys, giving results identical to an uninterrupted run. Before resuming, every part the
-checkpoint counts is read back and its rows counted: if one is missing or damaged (or the
-checkpoint or state is), the damaged files are set aside as ``_damaged-*`` (which readers skip)
-and the run starts again from tick 0, recomputing what was lost (only the last state is kept,
-and the results are deterministic), so that a rerun repairs the directory. Ctrl-C stops after
-the current tick. A second process on the same DIR is refused while the first one runs; the
-operating system releases the lock when a process ends, SIGKILL included.
+The directory follows the resumable-directory protocol (lsevo.store.directory): one writer,
+which holds the lock; every file written atomically; checkpoint.json written last, the commit
+point. On resume, parts newer than the checkpoint (from a tick that was in flight when the
+process died) are deleted and their tick is run again with the same keys, giving results
+identical to an uninterrupted run. Before resuming, every part the checkpoint counts is read
+back and its rows counted: if one is missing or damaged (or the checkpoint or state is), the
+damaged files are set aside as ``_damaged-*`` (which readers skip) and the run starts again from
+tick 0, recomputing what was lost (only the last state is kept, and the results are
+deterministic), so that a rerun repairs the directory. Ctrl-C stops after the current tick. A
+second process on the same DIR is refused while the first one runs; the operating system
+releases the lock when a process ends, SIGKILL included.
 The files are written and read by lsevo.store.results and lsevo.store.checkpoint.
 """
 
@@ -46,7 +47,7 @@ from lsevo.experiment.track import OnTick, Ticks, best_fitness
 from lsevo.runtime.hosts import any_process, is_key, to_host
 from lsevo.sim import backend
 from lsevo.sim.config import SimConfig
-from lsevo.store import checkpoint, results
+from lsevo.store import checkpoint, directory, results
 from lsevo.store.files import ExperimentError
 
 
@@ -162,42 +163,12 @@ def manifest(cfg: Configured) -> dict[str, Any]:
 def open_directory(
     cfg: Configured, out: Path, write: Callable[[Path, dict], Any] = results.write_manifest
 ) -> str:
-    """Create DIR with its manifest (by `write`), or check that an existing DIR holds `cfg`;
-    returns the simulator (impl) to run on: where cfg says "auto", the one DIR started with.
-
-    Processes that start on one DIR together (shards) may all write the manifest: it is
-    written atomically, each one the same config."""
-    path = out / results.MANIFEST
-    if out.exists() and not out.is_dir():
-        raise ExperimentError(f"{out} is a file, not a results directory; use another --out")
-    if not path.exists():
-        names = [p.name for p in out.iterdir()] if out.exists() else []
-        others = [name for name in names if name not in (path.name, checkpoint.LOCK)]
-        if not others:
-            written = manifest(cfg)
-            write(out, written)
-            return written["physics"]["impl"]
-        if not path.exists():  # not written in the meantime by a process beside this one
-            raise ExperimentError(f"{out} exists, is not empty and has no {results.MANIFEST}")
-    try:
-        stored = results.upgraded(json.loads(path.read_text()))
-        old, then = stored["config"], stored["physics"]  # physics None: unknown (format 0)
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
-        raise ExperimentError(
-            f"{path} is unreadable ({e}); restore it from a backup or use another --out"
-        ) from e
-    new = json.loads(json.dumps(cfg.to_dict()))
-    if old != new:
-        diff = sorted(
-            f"{s}.{k}"
-            for s in set(old) | set(new)
-            for k in set(old.get(s, {})) | set(new.get(s, {}))
-            if old.get(s, {}).get(k) != new.get(s, {}).get(k)
-        )
-        raise ExperimentError(
-            f"{out} holds an experiment made with a different config "
-            f"(differs in {', '.join(diff)}); use another --out"
-        )
+    """Create DIR with its manifest (by `write`), or check that an existing DIR holds `cfg`
+    (lsevo.store.directory.open_manifest) and was made with the physics it gives now; returns
+    the simulator (impl) to run on: where cfg says "auto", the one DIR started with. Call it
+    holding the directory's lock."""
+    stored = directory.open_manifest(out, cfg.to_dict(), lambda: manifest(cfg), write)
+    then = stored["physics"]  # None: unknown (format 0)
     asked = cfg.shared.sim.impl
     now = physics(cfg, then["impl"] if then is not None and asked == "auto" else None)
     if then is not None and then != now:
@@ -296,7 +267,7 @@ def run(
     file system); the first process locks and writes the directory, all of them compute.
     """
     out = Path(out)
-    with checkpoint.locked(out) if jax.process_index() == 0 else contextlib.nullcontext():
+    with directory.locked(out) if jax.process_index() == 0 else contextlib.nullcontext():
         return _run(cfg, out, show_progress, profile, on_tick)
 
 

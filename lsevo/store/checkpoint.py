@@ -1,10 +1,10 @@
-"""Checkpoints of an experiment's results directory (lsevo.experiment.runner), and its lock.
+"""Checkpoints of an experiment's results directory (lsevo.experiment.runner): its commit
+record and what it covers, in the resumable-directory protocol of lsevo.store.directory.
 
     DIR/checkpoint.json   {"format_version": `FORMAT_VERSION`, "tick": the last completed
                           tick, "state": its state file, "parts": the evaluation parts it
                           covers, "rows": {part: row count}}
     DIR/state-<tick>.npz  the learner states after that tick, their leaves as leaf0, leaf1, ...
-    DIR/.lock             held (flock) by the one process writing DIR; names it
 
 The state is written first and checkpoint.json last: it is the commit point. Resuming reads the
 checkpoint back and verifies every part it counts; damaged files are set aside as
@@ -17,28 +17,20 @@ its checkpoint says "archived" and names no state).
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import io
-import json
-import os
-import socket
-import sys
-import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
 
-from lsevo.store import files, results
+from lsevo.store import directory, files, results
+from lsevo.store.directory import Damage
 from lsevo.store.files import ExperimentError
 
 CHECKPOINT = "checkpoint.json"
-LOCK = ".lock"
 SEALED = "sealed.parquet"  # the one part of a sealed directory (`seal`)
-DAMAGED = "_damaged-"  # prefix of files set aside (results.parts skips names starting "_")
 # checkpoint.json's format, recorded as "format_version". A checkpoint that records none is of
 # version 1 if it counts its parts' rows, else of version 0.
 FORMAT_VERSION = 1
@@ -51,14 +43,6 @@ def _rows_uncounted(check: dict) -> dict:
 
 
 MIGRATIONS: files.Migrations = {0: _rows_uncounted}
-
-
-class Damage(ValueError):
-    """A damaged file of a results directory: `path`, and the message, which names it."""
-
-    def __init__(self, path: Path, message: str) -> None:
-        super().__init__(message)
-        self.path = path
 
 
 class Saved(NamedTuple):
@@ -90,7 +74,7 @@ def write(
         "parts": list(parts),
         "rows": parts,
     }
-    files.write_json(out / CHECKPOINT, check)
+    directory.commit(out / CHECKPOINT, check)
     for old in out.glob("state-*.npz"):
         if old.name != name:
             old.unlink()
@@ -105,12 +89,7 @@ def read(out: Path) -> tuple[dict[str, Any], list[np.ndarray]]:
     Damage saying what is wrong with them, Archived for an archive (`archive`), ExperimentError
     for a newer format."""
     path = out / CHECKPOINT
-    try:
-        check = json.loads(path.read_text())
-        if not isinstance(check, dict):
-            raise ValueError(f"{type(check).__name__}, not a JSON object")
-    except (OSError, ValueError) as e:
-        raise Damage(path, f"{path}: unreadable checkpoint ({e})") from e
+    check = directory.read_record(path, "checkpoint")
     if check.get("archived") is True:
         raise Archived(
             f"{out} is an archive (every row's fitness, the parameters of each run's best "
@@ -150,24 +129,13 @@ def verify(
     must be readable, fit the experiment `section` and hold the rows the checkpoint counts)."""
     rows, found = {}, []
     for name in check["parts"]:
+        counted = (check["rows"] or {}).get(name)
         path = out / results.EVALUATIONS / name
-        try:
-            rows[name] = len(results.read_part(path, section))
-        except results.ResultsError as e:
-            found.append(Damage(path, str(e)))
-            continue
-        expected = (check["rows"] or {}).get(name, rows[name])
-        if rows[name] != expected:
-            message = f"{path}: holds {rows[name]} rows, the checkpoint counts {expected}"
-            found.append(Damage(path, message))
+        count, problems = directory.check_part(path, section, counted, "the checkpoint")
+        if count is not None:
+            rows[name] = count
+        found += problems
     return rows, found
-
-
-def _set_aside(problems: list[Damage]) -> None:
-    """Rename each damaged file to _damaged-NAME beside it: kept, but no longer read."""
-    for path in {problem.path for problem in problems}:
-        if path.is_file():
-            os.replace(path, path.with_name(DAMAGED + path.name))
 
 
 def resume(out: Path, leaves: int, section: dict[str, Any], tidy: bool) -> Saved | None:
@@ -198,12 +166,11 @@ def resume(out: Path, leaves: int, section: dict[str, Any], tidy: bool) -> Saved
         problems = [e]
     if problems:
         if tidy:
-            _set_aside(problems)
-            print(
-                f"{out}: damaged:\n  " + "\n  ".join(map(str, problems)) + f"\n{out}: the "
-                f"damaged files are set aside as {DAMAGED}*; recomputing from tick 0 (only the "
-                "last state is kept; the same keys give the same results)",
-                file=sys.stderr,
+            directory.set_aside(
+                out,
+                problems,
+                "recomputing from tick 0 (only the last state is kept; the same keys give the "
+                "same results)",
             )
         return None
     keep = set(check["parts"])
@@ -213,49 +180,13 @@ def resume(out: Path, leaves: int, section: dict[str, Any], tidy: bool) -> Saved
     return Saved(check["tick"], arrays, rows)
 
 
-@contextlib.contextmanager
-def locked(out: Path) -> Iterator[None]:
-    """Hold DIR/.lock while writing DIR; ExperimentError naming the holder if another process
-    holds it. The lock is an flock, which the system drops when its process ends (SIGKILL too).
-    A DIR left without a manifest (refused) keeps no lock file, nor is it left behind if this
-    call made it."""
-    if out.exists() and not out.is_dir():
-        raise ExperimentError(f"{out} is a file, not a results directory; use another --out")
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 1000, 0).decode(errors="replace").strip() or "another process"
-            raise ExperimentError(
-                f"{out} is in use by {holder}; wait for it to end or stop it, or use another --out"
-            ) from None
-        try:
-            since = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-            os.ftruncate(fd, 0)
-            note = f"pid {os.getpid()} on {socket.gethostname()} since {since}\n"
-            os.pwrite(fd, note.encode(), 0)
-            yield
-        finally:
-            if not (out / results.MANIFEST).exists():  # refused before writing anything
-                path.unlink(missing_ok=True)
-                if created:
-                    with contextlib.suppress(OSError):
-                        out.rmdir()
-    finally:
-        os.close(fd)  # releases the flock
-
-
 def seal(out: Path) -> bool:
     """Compact a checkpointed directory for git or a carry to another machine: the parts the
     checkpoint counts become one, ``evaluations/sealed.parquet`` (the same rows in the same
     order), and the learner state is stored compressed (the same arrays). Reading and resuming
     give the same results; a resumed run adds tick parts beside it. The new checkpoint is the
     commit point: an interrupted seal leaves the directory as it was, or sealed, with strays
-    that the next resume deletes. Hold `locked(out)` around it.
+    that the next resume deletes. Hold `directory.locked(out)` around it.
 
     Returns:
         False if there was nothing to compact (no parts, or sealed already).
@@ -286,7 +217,8 @@ def archive(out: Path) -> bool:
     run's best controller read: every row with its fitness, the parameters of each run's
     fastest stable row alone (`results.best_rows`; the others null), and no learner state.
     The checkpoint, rewritten last, says "archived" (`read` refuses to resume it). The same
-    config and keys regenerate every row, parameters included. Hold `locked(out)` around it.
+    config and keys regenerate every row, parameters included. Hold `directory.locked(out)`
+    around it.
 
     Returns:
         False if the directory is an archive already.
@@ -320,7 +252,7 @@ def archive(out: Path) -> bool:
         "parts": [SEALED],
         "rows": check["rows"],
     }
-    files.write_json(out / CHECKPOINT, final)
+    directory.commit(out / CHECKPOINT, final)
     for state in out.glob("state-*.npz"):
         state.unlink()
     return True
