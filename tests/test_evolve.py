@@ -3,6 +3,7 @@ report."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -134,7 +135,7 @@ def test_newborns_learn_together_with_their_own_keys_and_inherit_in_lamarckian_m
     assert all(parent is None for call in darwinian.calls for parent in call["inherited"])
 
 
-def test_with_union_grow_each_generation_learns_on_the_last_layout_grown_to_fit(tmp_path):
+def test_with_union_grow_each_generation_learns_on_the_last_layout_grown_to_fit(tmp_path, capsys):
     out, learn = tmp_path / "grow", FakeLearn()
     evolve.run(config(engine__union="grow"), out, learn_fn=learn, log=print)
     records = generations.read(out)
@@ -161,16 +162,24 @@ def test_with_union_grow_each_generation_learns_on_the_last_layout_grown_to_fit(
     at_zero, at_one, at_inf = json.loads((tmp_path / "layouts.json").read_text())
     assert at_one["new_layouts"] == changes and at_one["generations"] == len(records)
     assert at_zero["cost_ratio_max"] == 1.0 and at_inf["new_layouts"] <= changes
-    # A damaged layout is an error naming the file, before any learning; the run is kept.
+    # A damaged layout: readers refuse the directory, naming the file; a rerun sets it aside
+    # with the generation after it (which derives from it) and makes both again, the same.
+    before = timeless(out)
     path = out / "generations" / "gen-0002.json"
     record = json.loads(path.read_text())
     record["layout"]["children"] = "three"
     path.write_text(json.dumps(record))
-    (out / "generations" / "gen-0003.json").unlink()  # so that a rerun would learn again
-    calls = len(learn.calls)
-    with pytest.raises(ExperimentError, match=r"gen-0002.json: damaged generation file .*layout"):
-        evolve.run(config(engine__union="grow"), out, learn_fn=learn, log=print)
-    assert len(learn.calls) == calls and len(list((out / "generations").iterdir())) == 3
+    damaged = r"gen-0002.json: damaged generation file .*layout"
+    with pytest.raises(ExperimentError, match=damaged):
+        generations.read(out)
+    capsys.readouterr()
+    assert evolve.run(config(engine__union="grow"), out, learn_fn=learn, log=print).ran == 2
+    err = capsys.readouterr().err
+    assert "gen-0003.json: follows generation 2, missing or damaged" in err
+    assert re.search(damaged, err) and "going on from generation 2" in err
+    aside = sorted(p.name for p in (out / "generations").glob("_damaged-*"))
+    assert aside == ["_damaged-gen-0002.json", "_damaged-gen-0003.json"]
+    assert timeless(out) == before
 
 
 def test_by_default_each_generation_is_grouped_anew(whole):

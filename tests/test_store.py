@@ -316,6 +316,20 @@ def test_a_missing_or_damaged_generation_is_an_experiment_error(evolution, tmp_p
         generations.read_manifest(tmp_path)
 
 
+def test_resume_sets_aside_a_missing_or_damaged_generation_with_those_after_it(evolution, capsys):
+    folder = evolution / "generations"
+    assert generations.resume(evolution) == generations.read(evolution)  # sound: kept
+    (folder / "gen-0001.json").write_text("[]")
+    assert [r["generation"] for r in generations.resume(evolution)] == [0]
+    assert "gen-0001.json: unreadable generation file" in capsys.readouterr().err
+    assert sorted(p.name for p in folder.iterdir()) == ["_damaged-gen-0001.json", "gen-0000.json"]
+    (folder / "gen-0000.json").rename(folder / "gen-0002.json")  # generations 0 and 1 missing
+    assert generations.resume(evolution) == []
+    err = capsys.readouterr().err
+    assert "generation 0 is missing" in err and "gen-0002.json: follows generation 0" in err
+    assert (folder / "_damaged-gen-0002.json").is_file() and generations.read(evolution) == []
+
+
 READ = """
 import sys
 from pathlib import Path

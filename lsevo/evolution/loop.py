@@ -37,7 +37,9 @@ Config (TOML; every mistake is a ConfigError naming the file and the key):
     #                         # cost more than 1 + max_growth times the newborns' own union
 
 Results directory: lsevo.store.generations (the manifest and one file per finished generation,
-its commit point, written atomically once the generation is complete).
+its commit record, written atomically once the generation is complete), in the
+resumable-directory protocol of lsevo.store.directory (one writer, which holds the lock; a
+damaged generation file is set aside on resume with those after it, and made again).
 Every generation's randomness derives from the seed and its number alone, so a run resumed
 after an interruption (which loses at most the generation in flight) equals an uninterrupted one.
 """
@@ -254,7 +256,7 @@ def _layout(cfg: EvolveConfig, records: list[dict[str, Any]], bodies: list[Modul
     """The padded layout of a generation's learning (union "grow"), or None ("group")."""
     if cfg.union == "group":
         return None
-    previous = records[-1].get("layout") if records else None  # checked by generations.read
+    previous = records[-1].get("layout") if records else None  # checked by generations.verify
     if previous is not None:
         previous = Layout.from_data(previous)
     return grown(previous, bodies, cfg.shared.sim, cfg.max_growth)
@@ -382,7 +384,7 @@ def run(
     out = Path(out)
     with directory.locked(out):  # one writer at a time, as `lsevo run`
         open_directory(cfg, out, generations.write_manifest)
-        records = generations.read(out)
+        records = generations.resume(out)
         born, alive = history(records)
         started = time.perf_counter()
         expected = records[-1]["seconds"] if records else 0.0
