@@ -16,18 +16,23 @@ The TOML file (experiments/rl.toml):
                                  # by lsevo.experiment.config.shared as an experiment's are
 
 A run (robot, repetition) is one PPO training, its key `lsevo.engine.run_key` of the seed
-and ("ppo", robot, repetition). A finished run is stored as runs/<part>.json (final policy
-speed, wall time) and then evaluations/<part>.parquet, the commit point: a rerun skips the
-runs stored and starts the others afresh. With --max-minutes no run starts unless the
-slowest run so far still fits in the time left. --shard I/N runs every N-th run from the I-th
-(one process per GPU, e.g. CUDA_VISIBLE_DEVICES=I, all writing to one --out). The table at
-the end covers every stored run.
+and ("ppo", robot, repetition). A finished run is stored as evaluations/<part>.parquet and then
+runs/<part>.json (final policy speed, wall time), its commit record, in the resumable-directory
+protocol of lsevo.store.directory: one process writes a directory, holding its lock (a second
+one is refused, naming the first); a rerun verifies every stored run (its summary readable and
+naming it, its part readable and of `budget` rows), sets damaged files aside as _damaged-*,
+deletes parts without a summary (a run in flight at a crash), skips the runs stored and starts
+the others afresh. With --max-minutes no run starts unless the slowest run so far still fits
+in the time left. --shard I/N runs every N-th run from the I-th into its own directory,
+--out/shard-I-of-N (one process per GPU, e.g. CUDA_VISIBLE_DEVICES=I), and `lsevo report`
+reads the shards' directories together (`lsevo report results/cpg results/rl/shard-*`). The
+table at the end covers every run stored in the directory.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
 import re
 import sys
 import time
@@ -45,9 +50,11 @@ from lsevo.experiment import config, runner
 from lsevo.rl import ppo
 from lsevo.rl.envs import RobotEnv
 from lsevo.robots import suite
-from lsevo.store import files, results
+from lsevo.store import directory, files, results
+from lsevo.store.directory import Damage
 
 RUNS = "runs"
+Stored = dict[tuple[str, int], dict[str, Any]]  # run summaries by (robot, repetition)
 
 
 @dataclass(frozen=True)
@@ -120,16 +127,55 @@ def part(robot: str, repetition: int) -> str:
     return f"{ppo.LEARNER}-{name}-{repetition:03d}"
 
 
-def stored(out: Path, robot: str, repetition: int) -> dict[str, Any] | None:
-    """The summary of a stored run (its evaluations written), or None."""
+def _paths(out: Path, robot: str, repetition: int) -> tuple[Path, Path]:
+    """A run's commit record (its summary) and its evaluation part."""
     name = part(robot, repetition)
-    if not (out / results.EVALUATIONS / f"{name}{results.SUFFIX}").exists():
-        return None
-    return json.loads((out / RUNS / f"{name}.json").read_text())
+    return out / RUNS / f"{name}.json", out / results.EVALUATIONS / f"{name}{results.SUFFIX}"
 
 
-def run_one(cfg: Config, env: RobotEnv, robot: str, repetition: int, out: Path) -> float:
-    """Train, then store the run (summary, then evaluations); its wall time in seconds."""
+def _verified(
+    cfg: Config, out: Path, robot: str, repetition: int
+) -> tuple[dict[str, Any] | None, list[Damage]]:
+    """A stored run's summary (None where the run is not soundly stored) and what is wrong
+    with it: the summary, its commit record, must be readable and name the run and its wall
+    time; its part must be readable, fit the experiment and hold `budget` rows."""
+    record, evaluations = _paths(out, robot, repetition)
+    if not record.exists():
+        return None, []
+    try:
+        summary = directory.read_record(record, "run summary")
+    except Damage as e:
+        return None, [e]
+    named = (summary.get("robot"), summary.get("repetition")) == (robot, repetition)
+    if not (named and isinstance(summary.get("wall_s"), int | float)):
+        return None, [Damage(record, f"{record}: not the summary of {robot} {repetition}")]
+    section = results.experiment({"config": cfg.to_dict()})
+    _, problems = directory.check_part(evaluations, section, cfg.budget, "the budget")
+    return None if problems else summary, problems
+
+
+def resume(cfg: Config, out: Path, runs: list[tuple[str, int]]) -> Stored:
+    """The summaries of the runs of `runs` that DIR stores, by (robot, repetition), verified
+    (`_verified`); DIR repaired: damaged files set aside (lsevo.store.directory.set_aside),
+    parts that no sound summary covers deleted."""
+    stored, problems = {}, []
+    for robot, repetition in runs:
+        summary, found = _verified(cfg, out, robot, repetition)
+        if summary is not None:
+            stored[robot, repetition] = summary
+        problems += found
+    if problems:
+        directory.set_aside(out, problems, "those runs start afresh")
+    covered = {_paths(out, *run)[1] for run in stored}
+    for stray in results.parts(out):
+        if stray not in covered:
+            stray.unlink()
+    return stored
+
+
+def run_one(cfg: Config, env: RobotEnv, robot: str, repetition: int, out: Path) -> dict[str, Any]:
+    """Train, then store the run (evaluations, then its summary, the commit record); the
+    summary."""
     started = time.perf_counter()
     key = run_key(cfg.seed, RunId(ppo.LEARNER, robot, repetition))
     run = ppo.train(env, cfg.ppo, cfg.budget, key)
@@ -143,10 +189,10 @@ def run_one(cfg: Config, env: RobotEnv, robot: str, repetition: int, out: Path) 
         "wall_s": wall,
         "device": str(jax.devices()[0]),
     }
-    name = part(robot, repetition)
-    files.write_json(out / RUNS / f"{name}.json", summary)
-    results.write_evaluations(out, ppo.evaluations(run, robot, repetition), name)
-    return wall
+    record, _ = _paths(out, robot, repetition)
+    results.write_evaluations(out, ppo.evaluations(run, robot, repetition), part(robot, repetition))
+    directory.commit(record, summary)
+    return summary
 
 
 def _mean(runs: list[dict[str, Any]], key: str) -> float:
@@ -155,16 +201,35 @@ def _mean(runs: list[dict[str, Any]], key: str) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def table(cfg: Config, out: Path) -> str:
-    """Per robot: stored runs, MBF (mean best episode), final policy speed, wall per run."""
+def table(cfg: Config, stored: Stored) -> str:
+    """Per robot: the runs `stored` (summaries by robot and repetition), MBF (mean best
+    episode), final policy speed, wall per run."""
     lines = [f"{'robot':<12} {'runs':>5} {'MBF':>7} {'final':>7} {'wall s':>7}   (speeds cm/s)"]
     for robot in cfg.robots:
-        runs = [s for r in range(cfg.repetitions) if (s := stored(out, robot, r))]
+        runs = [summary for (name, _), summary in stored.items() if name == robot]
         lines.append(
             f"{robot:<12} {len(runs):>2}/{cfg.repetitions:<2} {_mean(runs, 'best_speed'):>7.3f} "
             f"{_mean(runs, 'final_speed'):>7.3f} {_mean(runs, 'wall_s'):>7.1f}"
         )
     return "\n".join(lines)
+
+
+def shard(text: str) -> tuple[int, int]:
+    """--shard I/N as (I, N); an argparse error unless 0 <= I < N."""
+    try:
+        share, shards = map(int, text.split("/"))
+    except ValueError:
+        share, shards = 0, 0
+    if not 0 <= share < shards:
+        raise argparse.ArgumentTypeError(f"{text!r} is not I/N with 0 <= I < N")
+    return share, shards
+
+
+def shard_directory(out: Path, share: int, shards: int) -> Path:
+    """The directory that share I of N writes: --out itself for all runs (0/1), else
+    --out/shard-I-of-N, so that every directory has one writer (its lock's holder); `lsevo
+    report` reads the shards' directories together as one experiment."""
+    return out if shards == 1 else out / f"shard-{share}-of-{shards}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -174,35 +239,46 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="results directory")
     parser.add_argument("--max-minutes", type=float, default=float("inf"))
     parser.add_argument(
-        "--shard", default="0/1", help="I/N: this process's share, runs I, I + N, ... (0/1: all)"
+        "--shard",
+        type=shard,
+        default=(0, 1),
+        help="I/N: this process's share, runs I, I + N, ..., into --out/shard-I-of-N "
+        "(default 0/1: every run, into --out)",
     )
     args = parser.parse_args(argv)
-    shard, shards = map(int, args.shard.split("/"))
+    share, shards = args.shard
     runtime.setup()
-    out = Path(args.out)
-    try:
-        cfg = load(args.config)
-        runner.open_directory(cfg, out)
-    except (OSError, ValueError) as e:  # config.ConfigError is a ValueError
-        print(f"rl.py: error: {e}", file=sys.stderr)
-        return 2
-    runs = [(robot, r) for robot in cfg.robots for r in range(cfg.repetitions)][shard::shards]
-    done = [s for robot, r in runs if (s := stored(out, robot, r))]
-    slowest = max((s["wall_s"] for s in done), default=0.0)
-    started, envs, stopped = time.perf_counter(), {}, False
-    for robot, repetition in runs:
-        if stored(out, robot, repetition):
-            continue
-        if slowest > args.max_minutes * 60 - (time.perf_counter() - started):
-            stopped = True
-            break
-        if robot not in envs:
-            body = suite.resolve(robot)[1]
-            envs = {robot: RobotEnv(body, cfg.shared.sim, cfg.shared.trial_seconds)}
-        wall = run_one(cfg, envs[robot], robot, repetition, out)
-        slowest = max(slowest, wall)
-        print(f"{robot} repetition {repetition}: {wall:.1f} s", file=sys.stderr, flush=True)
-    print(table(cfg, out))
+    out = shard_directory(Path(args.out), share, shards)
+    with contextlib.ExitStack() as holding:
+        try:
+            cfg = load(args.config)
+            holding.enter_context(directory.locked(out))
+            runner.open_directory(cfg, out)
+        except (OSError, ValueError) as e:  # ConfigError, ExperimentError are ValueErrors
+            print(f"rl.py: error: {e}", file=sys.stderr)
+            return 2
+        runs = [(robot, r) for robot in cfg.robots for r in range(cfg.repetitions)][share::shards]
+        stored = resume(cfg, out, runs)
+        slowest = max((s["wall_s"] for s in stored.values()), default=0.0)
+        started, envs, stopped = time.perf_counter(), {}, False
+        for robot, repetition in runs:
+            if (robot, repetition) in stored:
+                continue
+            if slowest > args.max_minutes * 60 - (time.perf_counter() - started):
+                stopped = True
+                break
+            if robot not in envs:
+                body = suite.resolve(robot)[1]
+                envs = {robot: RobotEnv(body, cfg.shared.sim, cfg.shared.trial_seconds)}
+            summary = run_one(cfg, envs[robot], robot, repetition, out)
+            stored[robot, repetition] = summary
+            slowest = max(slowest, summary["wall_s"])
+            print(
+                f"{robot} repetition {repetition}: {summary['wall_s']:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+    print(table(cfg, stored))
     if stopped:
         print(f"stopped by --max-minutes {args.max_minutes:g}; rerun to resume", file=sys.stderr)
     return 0

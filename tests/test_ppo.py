@@ -1,9 +1,12 @@
 """PPO through Brax: a short CPU run learns; its results directory resumes and reports."""
 
 import json
+import os
 from pathlib import Path
 
+import jax
 import numpy as np
+import pandas as pd
 import pytest
 import scripts
 from scipy import stats
@@ -12,7 +15,7 @@ from test_results import BUDGET, REPETITIONS, ROBOTS, manifest, write_experiment
 from lsevo.cli import main as lsevo
 from lsevo.experiment import config, runner
 from lsevo.rl import ppo
-from lsevo.store import results
+from lsevo.store import directory, results
 
 RL = Path(__file__).parent.parent / "experiments" / "rl.py"
 TOML = """
@@ -81,6 +84,78 @@ def test_a_spent_time_budget_starts_no_run(trained, tmp_path, capsys):
     assert rl.main([str(trained[0]), "--out", str(out), "--max-minutes", "0"]) == 0
     assert "rerun to resume" in capsys.readouterr().err
     assert (out / results.MANIFEST).exists() and not results.parts(out)
+
+
+@pytest.fixture
+def untrained(tmp_path, monkeypatch):
+    """experiments/rl.py without training, a run's speeds drawn from its key: the config file
+    (two robots, two repetitions) and the keys of the runs trained."""
+    calls = []
+
+    def train(env, cfg, episodes, key):
+        calls.append(key)
+        rng = np.random.default_rng(np.asarray(jax.random.key_data(key)))
+        return ppo.Run(rng.uniform(0, 5, episodes), 1.0, None)
+
+    monkeypatch.setattr(rl.ppo, "train", train)
+    monkeypatch.setattr(rl, "RobotEnv", lambda *args: None)
+    path = tmp_path / "two.toml"
+    robots = 'robots = ["core{left: H, right: H}", "spider"]'
+    path.write_text(
+        TOML.replace('robots = ["core{left: H, right: H}"]', robots, 1).replace(
+            "repetitions = 1", "repetitions = 2", 1
+        )
+    )
+    return path, calls
+
+
+def test_a_second_writer_is_refused_and_each_shard_writes_its_own_directory(
+    untrained, tmp_path, capsys
+):
+    toml, calls = untrained
+    out = tmp_path / "rl"
+    with directory.locked(out):
+        assert rl.main([str(toml), "--out", str(out)]) == 2
+    assert f"in use by pid {os.getpid()} " in capsys.readouterr().err
+    assert not calls and not out.exists()  # refused before anything ran or was written
+    first = out / "shard-0-of-2"
+    with directory.locked(first):
+        assert rl.main([str(toml), "--out", str(out), "--shard", "0/2"]) == 2
+        assert rl.main([str(toml), "--out", str(out), "--shard", "1/2"]) == 0  # its own
+    assert rl.main([str(toml), "--out", str(out), "--shard", "0/2"]) == 0  # released
+    assert len(calls) == 4
+    frame, manifest = results.load([first, out / "shard-1-of-2"])  # read as one experiment
+    assert frame.groupby(results.RUN).size().tolist() == [512] * 4
+    whole = tmp_path / "whole"
+    assert rl.main([str(toml), "--out", str(whole)]) == 0
+    pd.testing.assert_frame_equal(frame, results.load(whole)[0])
+
+
+def test_a_damaged_run_is_set_aside_and_run_again(untrained, tmp_path, capsys):
+    toml, calls = untrained
+    out = tmp_path / "rl"
+    assert rl.main([str(toml), "--out", str(out)]) == 0
+    before = results.load(out)[0]
+    names = [rl.part(robot, 0) for robot in rl.load(toml).robots]
+    part = out / "evaluations" / f"{names[0]}.parquet"
+    part.write_bytes(part.read_bytes()[:100])  # a damaged part
+    summary = out / rl.RUNS / f"{names[1]}.json"
+    summary.write_text("{")  # a damaged commit record: its part is no run's now
+    in_flight = out / rl.RUNS / f"{rl.part('spider', 1)}.json"
+    in_flight.unlink()  # a run whose part was written but not its summary
+    capsys.readouterr()
+    calls.clear()
+    assert rl.main([str(toml), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"{part}: not a readable Parquet file" in err and "those runs start afresh" in err
+    assert f"{summary}: unreadable run summary" in err
+    assert (part.parent / f"_damaged-{part.name}").is_file()
+    assert (summary.parent / f"_damaged-{summary.name}").is_file()
+    assert len(calls) == 3  # the three runs not soundly stored, and no other
+    pd.testing.assert_frame_equal(results.load(out)[0], before)
+    calls.clear()
+    assert rl.main([str(toml), "--out", str(out)]) == 0  # sound: nothing runs again
+    assert not calls and "damaged" not in capsys.readouterr().err
 
 
 def test_ppo_results_report_beside_the_cpg_learners(tmp_path, capsys):
