@@ -32,6 +32,7 @@ from lsevo.robots import body as bodies
 from lsevo.robots import suite
 from lsevo.robots.traits import traits
 from lsevo.runtime.version import version
+from lsevo.sim.config import DEFAULT_RULE, RULES, Rule
 
 EXIT_USAGE, EXIT_STORAGE, EXIT_INTERRUPTED, EXIT_PIPE = 2, 3, 130, 141
 TRACKS = {"csv": "track.csv"}  # `lsevo run --track`: the tracker's file in the results directory
@@ -80,14 +81,11 @@ def _plural(count: int, word: str, words: str | None = None) -> str:
     return f"{count} {word if count == 1 else words or word + 's'}"
 
 
-def _neighbour_rule(text: str) -> str:
-    """--neighbours checked against lsevo.sim.cpg.RULES; a command checks it after its body,
-    since importing the CPG module imports JAX (seconds) and a misspelt robot is reported first.
-    """
-    from lsevo.sim import cpg
-
-    if text not in cpg.RULES:
-        raise UsageError(f"argument --neighbours: {text!r} is not one of {', '.join(cpg.RULES)}")
+def _neighbour_rule(text: str) -> Rule:
+    """--neighbours checked against lsevo.sim.config.RULES; a command checks it after its
+    body, so that a misspelt robot is reported first."""
+    if text not in RULES:
+        raise UsageError(f"argument --neighbours: {text!r} is not one of {', '.join(RULES)}")
     return text
 
 
@@ -128,7 +126,7 @@ def at_least(minimum: int) -> Callable[[str], int]:
 count, natural = at_least(1), at_least(0)
 
 
-def describe(name: str, body: bodies.Module, rule: str = "within2") -> dict:
+def describe(name: str, body: bodies.Module, rule: Rule = DEFAULT_RULE) -> dict:
     """The facts `robots --json` and `show --json` print for one body."""
     from lsevo.sim import cpg
 
@@ -572,7 +570,7 @@ def parser() -> argparse.ArgumentParser:
     neighbours = argparse.ArgumentParser(add_help=False)
     neighbours.add_argument(
         "--neighbours",
-        default="within2",
+        default=DEFAULT_RULE,
         help="CPG neighbour rule: within2 (paper) or exactly2 (authors' code)",
     )
     r = sub.add_parser("robots", parents=[neighbours], help="list the test suite")

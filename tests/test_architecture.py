@@ -92,3 +92,35 @@ def test_layers_that_need_no_jax_import_none(modules, absent):
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]", done.stdout
+
+
+def _strings(path: Path) -> list[tuple[int, str]]:
+    """(line, value) of every string constant of a file's code, docstrings left out."""
+    tree = ast.parse(path.read_text())
+    docstrings = {
+        id(node.body[0].value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+        and node.body
+        and isinstance(node.body[0], ast.Expr)
+        and isinstance(node.body[0].value, ast.Constant)
+    }
+    return [
+        (node.lineno, node.value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Constant)
+        and isinstance(node.value, str)
+        and id(node) not in docstrings
+    ]
+
+
+def test_the_default_neighbour_rule_has_one_home():
+    """ "within2" is written once, as lsevo.sim.config.DEFAULT_RULE and its Literal, and read by
+    the CPG's network; every other default names DEFAULT_RULE."""
+    spelt = {
+        str(path.relative_to(PACKAGE.parent))
+        for _, path in _modules()
+        for _, value in _strings(path)
+        if value == "within2"
+    }
+    assert spelt == {"lsevo/sim/config.py", "lsevo/sim/cpg.py"}

@@ -1,6 +1,7 @@
 """Tests of lsevo.robots.body: the notation, validation, walks, grid layout and the JSON forms."""
 
 import json
+import typing
 
 import pytest
 from hypothesis import given, settings
@@ -526,3 +527,10 @@ def test_a_parse_error_fits_on_one_line():
         parse("core{front: H[B], back: X}")
     expected = "unknown module 'X' (expected core, H or B) (at core.back, column 25)"
     assert caught.value.line() == expected
+
+
+def test_the_module_kinds_are_the_literals_values_and_have_faces():
+    assert body_module.KINDS == typing.get_args(body_module.Kind) == ("core", "brick", "hinge")
+    assert tuple(FACES) == body_module.KINDS
+    with pytest.raises(BodyError, match="unknown module kind 'wheel'"):
+        validate(Module("wheel"))

@@ -302,7 +302,7 @@ def replay(
     params: np.ndarray,
     seconds: float,
     cfg: SimConfig = DEFAULT_CFG,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
 ) -> tuple[np.ndarray, float]:
     """One trial in MuJoCo C, as `speeds_c` runs it: (full-physics states, speed in cm/s).
 
@@ -385,7 +385,7 @@ def gait_video(
     seconds: float = 10.0,
     cfg: SimConfig = DEFAULT_CFG,
     fps: float = 30,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     size: Size = (320, 240),
 ) -> tuple[Path, float]:
     """Replay a CPG controller (params in [0, 1]^d) in MuJoCo C and film it; (path, cm/s).

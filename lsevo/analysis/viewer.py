@@ -47,7 +47,7 @@ def replay(
     params: np.ndarray,
     seconds: float,
     cfg: SimConfig = render.DEFAULT_CFG,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
 ) -> Replay:
     """The MuJoCo C trial of one controller, ready to show."""
     states, speed = render.replay(body, params, seconds, cfg, rule)

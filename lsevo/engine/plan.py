@@ -22,7 +22,7 @@ import numpy as np
 
 from lsevo.robots.body import Module
 from lsevo.runtime.hosts import is_key
-from lsevo.sim.config import Lanes, SimConfig
+from lsevo.sim.config import DEFAULT_RULE, Lanes, Rule, SimConfig
 from lsevo.sim.union import Layout
 
 
@@ -88,7 +88,7 @@ class Plan:
     trial_seconds: float
     budget: int  # trials per run
     settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # per learner
-    neighbours: str = "within2"  # the CPG's neighbour rule (lsevo.sim.cpg.RULES)
+    neighbours: Rule = DEFAULT_RULE  # the CPG's neighbour rule
     lanes: Lanes = Lanes()
     layout: Layout | None = None  # one padded batch of every robot grown from it, or grouped
 

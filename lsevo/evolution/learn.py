@@ -54,7 +54,9 @@ class Learned:
     curve: np.ndarray  # (budget,) best fitness after each evaluation, NaN before a stable one
 
 
-def inherit(parent: Module, params: Any, child: Module, rule: cpg.Rule = "within2") -> np.ndarray:
+def inherit(
+    parent: Module, params: Any, child: Module, rule: cpg.Rule = cpg.DEFAULT_RULE
+) -> np.ndarray:
     """The child's parameter vector taken from the parent's by hinge identity; NaN where unknown.
 
     A hinge's weight is copied where both bodies have a hinge at the same path; a connection's
@@ -140,7 +142,7 @@ def learn(
     inherited: Sequence[Parent | None] | None = None,
     settings: Mapping[str, Any] | None = None,
     simulation: Mapping[str, Any] | SimConfig | None = None,
-    neighbours: cpg.Rule = "within2",
+    neighbours: cpg.Rule = cpg.DEFAULT_RULE,
     lane_growth: int = 2,
     max_waste: float = 2.0,
     layout: Layout | None = None,

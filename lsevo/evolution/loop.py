@@ -51,7 +51,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import jax
 import numpy as np
@@ -70,8 +70,10 @@ from lsevo.sim.union import Layout, grown
 from lsevo.store import checkpoint, generations
 from lsevo.store.files import json_value
 
-MODES = ("darwinian", "lamarckian")
-UNIONS = ("group", "grow")
+Mode = Literal["darwinian", "lamarckian"]  # what a newborn learns from
+UnionMode = Literal["group", "grow"]  # how a generation's newborns are batched
+MODES: tuple[Mode, ...] = get_args(Mode)
+UNIONS: tuple[UnionMode, ...] = get_args(UnionMode)
 _NO_LEARNING = ("random", 1)  # budget 0: one trial of the starting controller
 
 
@@ -83,14 +85,14 @@ class EvolveConfig:
     offspring: int
     generations: int
     max_modules: int
-    mode: str
+    mode: Mode
     learner: str
     budget: int
     shared: config.Shared  # [learners.*], [simulation], [controller], [engine] lanes, trial
     crossover: float = 0.5
     tournament: int = 2
     seed: int = 0
-    union: str = "group"
+    union: UnionMode = "group"
     max_growth: float = 1.0
 
     @property

@@ -56,7 +56,7 @@ from typing import Any
 
 from lsevo.robots import suite
 from lsevo.robots.body import BodyError
-from lsevo.sim.config import Lanes, SimConfig
+from lsevo.sim.config import DEFAULT_RULE, RULES, Lanes, Rule, SimConfig
 
 
 class ConfigError(ValueError):
@@ -74,7 +74,7 @@ class Shared:
     sim: SimConfig
     simulation: dict[str, Any] = field(default_factory=dict)  # the [simulation] table as written
     settings: dict[str, dict[str, Any]] = field(default_factory=dict)  # [learners.<name>]
-    neighbours: str = "within2"
+    neighbours: Rule = DEFAULT_RULE
     lanes: Lanes = Lanes()
 
     def to_dict(self) -> dict[str, Any]:
@@ -343,12 +343,11 @@ def shared(
     lanes = _lanes(where, table)
     # The learners' and the trial's code (JAX, MuJoCo): only once the tables are read.
     from lsevo import learners
-    from lsevo.sim import cpg
     from lsevo.sim.trial import num_periods
 
     controller = data.get("controller", {})
-    if set(controller) - {"neighbours"} or controller.get("neighbours", "within2") not in cpg.RULES:
-        raise ConfigError(f"{where}: [controller] takes only neighbours = one of {cpg.RULES}")
+    if set(controller) - {"neighbours"} or controller.get("neighbours", DEFAULT_RULE) not in RULES:
+        raise ConfigError(f"{where}: [controller] takes only neighbours = one of {RULES}")
     sim = sim_config(simulation)
     try:
         periods = num_periods(trial_seconds, sim)
@@ -365,7 +364,7 @@ def shared(
         sim,
         simulation,
         settings,
-        controller.get("neighbours", "within2"),
+        controller.get("neighbours", DEFAULT_RULE),
         lanes,
     )
 

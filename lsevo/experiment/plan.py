@@ -7,9 +7,10 @@ from lsevo.engine.plan import Plan, Robot, Run, RunId, run_key
 from lsevo.experiment.config import ExperimentConfig
 from lsevo.robots import suite
 from lsevo.sim import backend
+from lsevo.sim.config import Impl
 
 
-def experiment(cfg: ExperimentConfig, impl: str | None = None) -> Plan:
+def experiment(cfg: ExperimentConfig, impl: Impl | None = None) -> Plan:
     """The plan of a TOML experiment: learners x robots x repetitions in that order, each run
     keyed by `run_key(cfg.seed, run)`; `impl` replaces the config's simulator (a resumed
     experiment keeps the one it started with)."""

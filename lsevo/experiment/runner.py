@@ -45,7 +45,7 @@ from lsevo.experiment.config import ExperimentConfig, Shared, sim_config
 from lsevo.experiment.track import OnTick, Ticks, best_fitness
 from lsevo.runtime.hosts import any_process, is_key, to_host
 from lsevo.sim import backend
-from lsevo.sim.config import SimConfig
+from lsevo.sim.config import Impl, SimConfig
 from lsevo.store import checkpoint, results
 from lsevo.store.files import ExperimentError
 
@@ -137,7 +137,7 @@ def ran_with(manifest: dict, where: str) -> SimConfig:
     return sim_config({k: v for k, v in then.items() if k in fields})
 
 
-def physics(cfg: Configured, impl: str | None = None) -> dict[str, Any]:
+def physics(cfg: Configured, impl: Impl | None = None) -> dict[str, Any]:
     """Every SimConfig field the config's trials run with, defaults included, the simulator
     resolved (or `impl`), as JSON data: a change of lsevo's defaults, or of the machine that
     "auto" picks a simulator for, must not slip into a resumed experiment."""

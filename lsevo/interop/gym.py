@@ -70,7 +70,7 @@ class RobotEnv(gymnasium.Env):
         control: str = "joints",
         seconds: float = 60.0,
         cfg: SimConfig = SimConfig(),
-        rule: cpg.Rule = "within2",
+        rule: cpg.Rule = cpg.DEFAULT_RULE,
     ):
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, not {control!r}")

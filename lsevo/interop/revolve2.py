@@ -58,7 +58,7 @@ from lsevo.robots.body import (
     validate,
     walk,
 )
-from lsevo.sim.config import SimConfig
+from lsevo.sim.config import DEFAULT_RULE, Rule, SimConfig
 
 # lsevo face -> revolve2 attachment index, per module kind (revolve2's Core, Brick, ActiveHinge)
 INDEX: dict[str, dict[str, int]] = {
@@ -185,7 +185,7 @@ def grid_cells(body: Any) -> list[tuple[int, int, int]]:
 def export_cpg(
     body: Module,
     params: Sequence[float],
-    rule: str = "within2",
+    rule: Rule = DEFAULT_RULE,
     cfg: SimConfig = SimConfig(),
     seconds: float = 60.0,
 ) -> dict[str, Any]:

@@ -35,7 +35,9 @@ class NIPESConfig(base.Config):
     popsize: int = 10  # initial population lambda_0
     sigma: float = 1.0  # initial step size, in [0, 1]^d units (the code's genome range)
     restart: bool = True  # restart with a doubled population on stagnation
-    restart_rule: str = "both"  # "both" (paper): population std AND best-of-window std stall;
+    restart_rule: restarts.RestartRule = (
+        "both"  # "both" (paper): population std AND best-of-window std stall;
+    )
     # "any" (authors' code): either of them, or every genome coordinate's std, stalls
     stagnation_threshold: float = 0.05  # on fitness * fitness_scale (the code saw m/s)
     stagnation_window: int = 5  # generations whose best fitness must stall

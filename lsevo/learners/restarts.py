@@ -18,14 +18,15 @@ References:
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, get_args
 
 import jax
 import jax.numpy as jnp
 
 Array = jax.Array
 
-RULES = ("both", "any")
+RestartRule = Literal["both", "any"]  # what must stall for a restart (NIPESConfig)
+RULES: tuple[RestartRule, ...] = get_args(RestartRule)
 
 
 class Params(NamedTuple):
@@ -101,7 +102,7 @@ def record(state: State, fitness: Array, mask: Array) -> State:
 
 
 def stalled(
-    state: State, x: Array, fitness: Array, mask: Array, params: Params, rule: str
+    state: State, x: Array, fitness: Array, mask: Array, params: Params, rule: RestartRule
 ) -> Array:
     """Whether the search has stagnated after the generation (``x``, ``fitness``).
 
@@ -152,7 +153,7 @@ def maybe_restart(
     fitness: Array,
     mask: Array,
     params: Params,
-    rule: str,
+    rule: RestartRule,
     max_popsize: int,
 ) -> State:
     """The state restarted with ``fresh`` where the search has stagnated, else unchanged.

@@ -37,8 +37,11 @@ import re
 from dataclasses import dataclass
 from importlib.resources.abc import Traversable
 from pathlib import Path as FilePath
+from typing import Literal, get_args
 
-FACES: dict[str, tuple[str, ...]] = {
+Kind = Literal["core", "brick", "hinge"]  # the module kinds
+KINDS: tuple[Kind, ...] = get_args(Kind)
+FACES: dict[Kind, tuple[str, ...]] = {
     "core": ("front", "right", "back", "left"),
     "brick": ("front", "left", "right"),
     "hinge": ("front",),
@@ -92,7 +95,7 @@ class BodyError(ValueError):
 class Module:
     """One module: its kind, its rotation about its attachment axis, and its children."""
 
-    kind: str
+    kind: Kind
     rotation: int = 0
     children: tuple[tuple[str, Module], ...] = ()
 
@@ -254,7 +257,7 @@ def _check_module(module: Module, path: Path) -> None:
     """Check one module's kind, rotation and faces (not its place in the grid)."""
     if not isinstance(module, Module):
         raise BodyError(f"not a module: {module!r}", path)
-    if module.kind not in FACES:
+    if module.kind not in KINDS:
         raise BodyError(f"unknown module kind {module.kind!r}", path)
     if (module.kind == "core") != (path == ()):
         raise BodyError("the body must be rooted at the core, and only there", path)

@@ -29,7 +29,7 @@ import numpy as np
 with contextlib.redirect_stdout(io.StringIO()):  # MJX prints to stdout when warp is absent
     from mujoco import mjx
 
-from lsevo.sim.config import IMPLS, SimConfig
+from lsevo.sim.config import IMPLS, Impl, SimConfig
 
 MJX_IMPLS = ("jax", "warp")
 
@@ -45,7 +45,7 @@ _PAIR_CONTACTS = {
 }
 
 
-def resolve(impl: str) -> str:
+def resolve(impl: str) -> Impl:
     """The simulator "auto" stands for here: MuJoCo C for one process on the CPU, else MJX-JAX
     (under jax.distributed the engine spreads MJX lanes over every host's devices); other
     names are returned checked."""
@@ -56,14 +56,14 @@ def resolve(impl: str) -> str:
     return "c" if jax.default_backend() == "cpu" and jax.process_count() == 1 else "jax"
 
 
-def resolved(cfg: SimConfig, impl: str | None = None) -> SimConfig:
+def resolved(cfg: SimConfig, impl: Impl | None = None) -> SimConfig:
     """cfg with its impl, or `impl` in its place, resolved (`resolve`), and the settings that
     "auto" leaves to the simulator (the floor contacts) resolved for it: the physics it runs."""
     cfg = cfg.replace(impl=resolve(cfg.impl if impl is None else impl))
     return cfg.replace(collision=cfg.geometry)
 
 
-def check_available(impl: str) -> None:
+def check_available(impl: Impl) -> None:
     """Raise a clear error if the simulator cannot run here (Warp not installed)."""
     if impl == "warp":
         try:
@@ -101,7 +101,7 @@ def capacity(model: mujoco.MjModel, pairs: np.ndarray) -> tuple[int, int]:
     return max(contacts, 1), max(rows, 1)
 
 
-def put_model(model: mujoco.MjModel, impl: str, batch_sizes: dict[str, int] | None = None):
+def put_model(model: mujoco.MjModel, impl: Impl, batch_sizes: dict[str, int] | None = None):
     """The mjx.Model of `model` for an MJX implementation (Warp: overflow prints off)."""
     if impl == "jax":
         return mjx.put_model(model)

@@ -48,13 +48,15 @@ def connect(address: str) -> Any:
 
 
 @cache
-def _robot(body: str, rule: str, cfg: SimConfig) -> tuple[Any, cpg.Network]:
+def _robot(body: str, rule: cpg.Rule, cfg: SimConfig) -> tuple[Any, cpg.Network]:
     """A worker's model and network of a body in compact notation, built once."""
     tree = parse(body)
     return mj_model(tree, cfg), cpg.network(tree, rule)
 
 
-def _task(body: str, rule: str, cfg: SimConfig, periods: int, params: np.ndarray) -> np.ndarray:
+def _task(
+    body: str, rule: cpg.Rule, cfg: SimConfig, periods: int, params: np.ndarray
+) -> np.ndarray:
     """Speeds (cm/s) of one chunk of controllers on a worker, on its threads."""
     from lsevo.sim.trial import speeds_c_many
 

@@ -1,21 +1,26 @@
 """SimConfig: the physics, servo and simulator settings of a trial, parsed once and passed on;
-Lanes: how the simulators take a tick's trials into lanes."""
+Lanes: how the simulators take a tick's trials into lanes; the options of both, and the CPG's
+neighbour rule, as Literal types (here, without JAX, for every layer that parses them)."""
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Literal, get_args, get_origin, get_type_hints
 
-IMPLS = ("auto", "jax", "warp", "c")  # simulators: see SimConfig.impl and lsevo.sim.backend
-# The string-valued settings and their values.
-_CHOICES: dict[str, tuple[str, ...]] = {
-    "integrator": ("implicitfast", "RK4", "Euler"),
-    "collision": ("auto", "spheres", "boxes"),
-    "motor_mapping": ("scaled", "code"),
-    "output_neuron": ("x", "b"),
-    "servo": ("position", "velocity"),
-    "impl": IMPLS,
-}
+# The string-valued settings, each a Literal: its values are what SimConfig accepts.
+Impl = Literal["auto", "jax", "warp", "c"]  # simulators: see SimConfig.impl, lsevo.sim.backend
+Integrator = Literal["implicitfast", "RK4", "Euler"]
+Collision = Literal["auto", "spheres", "boxes"]
+MotorMapping = Literal["scaled", "code"]
+OutputNeuron = Literal["x", "b"]
+Servo = Literal["position", "velocity"]
+IMPLS: tuple[Impl, ...] = get_args(Impl)
+# The CPG's neighbour rule (lsevo.sim.cpg.network): hinges at grid distance <= 2 (the paper's
+# text) or exactly 2 (the authors' code); DEFAULT_RULE is the default wherever a rule is taken.
+Rule = Literal["within2", "exactly2"]
+RULES: tuple[Rule, ...] = get_args(Rule)
+DEFAULT_RULE: Rule = "within2"
 
 
 @dataclass(frozen=True)
@@ -25,14 +30,14 @@ class SimConfig:
     timestep: float = 0.005
     # implicitfast: one forward pass a step (RK4 makes four) and, at 5 ms, as close to the
     # reference as RK4 (docs/fidelity.md, "Time step and integrator")
-    integrator: str = "implicitfast"  # "implicitfast" | "RK4" | "Euler"
+    integrator: Integrator = "implicitfast"
     solver: str = "Newton"
     iterations: int = 4
     ls_iterations: int = 8
     # floor contact: "spheres" (corner proxies, MJX's cheap primitive), "boxes" (the boxes
     # themselves, as the reference), or "auto": boxes on MuJoCo C, which collides boxes natively
     # and faster than 8 spheres a box, spheres on MJX (docs/fidelity.md, docs/performance.md)
-    collision: str = "auto"
+    collision: Collision = "auto"
     corner_radius: float = 0.002  # sphere radius of the corner proxies (m)
     # corner spheres per part box: 8, or 4 (those lowest in the neutral pose: half the floor
     # contacts, if no part turns upside down; docs/fidelity.md measures it)
@@ -44,17 +49,17 @@ class SimConfig:
     joint_range: float = 1.047  # rad (revolve2); the paper's Gazebo code used 1.0
     # CPG output -> servo target (rad): "scaled" out * joint_range (the text); "code" the
     # authors' code, 2 * clip(out, 0, 1) - 1, every negative output at -1 rad (docs/reproduction.md)
-    motor_mapping: str = "scaled"
+    motor_mapping: MotorMapping = "scaled"
     # CPG neuron that drives the servo: "x", the coupled neuron of the paper's equations, or "b",
     # the authors' code's B neuron: the uncoupled one, whose state in that code is -y (its
     # network runs from the opposite initial state, so every code state is -1 times lsevo's)
-    output_neuron: str = "x"
+    output_neuron: OutputNeuron = "x"
     output_scale: float = 1.0  # s in the output s * tanh(neuron) (the code's signal_factor_all)
     # servo law: "position", a kp / kv position servo whose set-point slews to the target at
     # speed_limit; or "velocity", the authors' code: at every control update a velocity
     # command clip((target - angle) / control_period, +-speed_limit), held for the period,
     # tracked by a velocity servo of gain velocity_gain; both within +-torque_limit
-    servo: str = "position"
+    servo: Servo = "position"
     velocity_gain: float = 2.0  # N m s / rad: about 1 ms to track a step (armature 0.002)
     torque_limit: float = 0.948  # N m (revolve2); paper code 0.921
     speed_limit: float = 6.34  # rad/s servo set-point slew rate (revolve2); paper code 5.24
@@ -69,7 +74,7 @@ class SimConfig:
     unroll: int = 1
     # the simulator (lsevo.sim.backend): "jax" (MJX), "warp" (MJX on MuJoCo Warp), "c" (MuJoCo C),
     # or "auto": MuJoCo C where JAX runs on the CPU, MJX-JAX on an accelerator
-    impl: str = "auto"
+    impl: Impl = "auto"
 
     def __post_init__(self) -> None:
         ratio = self.control_period / self.timestep
@@ -93,7 +98,7 @@ class SimConfig:
                 )
 
     @property
-    def geometry(self) -> str:
+    def geometry(self) -> Collision:
         """The floor-contact geometry a model is built with: `collision`, "auto" resolved by
         the simulator (boxes on MuJoCo C; spheres on MJX, or while impl is unresolved)."""
         if self.collision != "auto":
@@ -114,6 +119,13 @@ class SimConfig:
     def replace(self, **changes) -> SimConfig:
         return dataclasses.replace(self, **changes)
 
+
+# The string-valued settings and their values, from the fields' Literal types.
+_CHOICES: dict[str, tuple[str, ...]] = {
+    name: get_args(hint)
+    for name, hint in get_type_hints(SimConfig).items()
+    if get_origin(hint) is Literal
+}
 
 # MuJoCo's C simulator at 1 ms with RK4, full box geometry and every contact: the reference.
 REFERENCE = SimConfig(

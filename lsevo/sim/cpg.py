@@ -10,17 +10,14 @@ authors' code's B neuron, scaled: `output`).
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from lsevo.robots.body import Module, hinge_paths, layout
-
-Rule = Literal["within2", "exactly2"]
-RULES: tuple[str, ...] = ("within2", "exactly2")
-Neuron = Literal["x", "b"]  # the neuron that drives the motor (SimConfig.output_neuron)
+from lsevo.sim.config import DEFAULT_RULE, RULES, OutputNeuron, Rule
 
 
 class Network(NamedTuple):
@@ -34,7 +31,7 @@ class Network(NamedTuple):
         return self.num_hinges + len(self.pairs)
 
 
-def network(body: Module, rule: Rule = "within2") -> Network:
+def network(body: Module, rule: Rule = DEFAULT_RULE) -> Network:
     """Connect hinges at grid Manhattan distance <= 2 (paper) or exactly 2 (authors' code)."""
     if rule not in RULES:
         raise ValueError(f"unknown neighbour rule {rule!r}; choose one of {', '.join(RULES)}")
@@ -112,7 +109,7 @@ def rk4_step(m: jax.Array, s: jax.Array, h: float) -> jax.Array:
     return s + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def output(s: jax.Array, neuron: Neuron = "x", scale: float = 1.0) -> jax.Array:
+def output(s: jax.Array, neuron: OutputNeuron = "x", scale: float = 1.0) -> jax.Array:
     """Motor commands scale * tanh(activity), in [-scale, scale]: the activity of the x neurons
     (the paper's equations), or of the authors' code's B neurons ("b"). That code couples its
     A neurons and starts from (A, B) = (+1/sqrt 2, -1/sqrt 2): the same linear system as

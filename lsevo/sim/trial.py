@@ -171,7 +171,7 @@ def make_trial(
     body: Module,
     cfg: SimConfig = SimConfig(),
     seconds: float = 60.0,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     threads: int | None = None,
 ) -> Callable[[jax.Array], jax.Array]:
     """A function params (B, d) in [0, 1] -> speeds (B,) in cm/s on cfg's simulator: jitted and
@@ -363,7 +363,7 @@ def rollout_c(
     params: np.ndarray,
     cfg: SimConfig,
     seconds: float = 60.0,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     threads: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Trials in MuJoCo's C simulator (float64), one thread per core, keeping every state.
@@ -416,7 +416,7 @@ def speeds_c(
     params: np.ndarray,
     cfg: SimConfig,
     seconds: float = 60.0,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     threads: int | None = None,
 ) -> np.ndarray:
     """Speeds (cm/s, NaN if unstable) of trials in MuJoCo's C simulator (`speeds_c_many`)."""

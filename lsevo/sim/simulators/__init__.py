@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from lsevo.robots.body import Module
 from lsevo.runtime.hosts import Devices
 from lsevo.sim import cpg
-from lsevo.sim.config import SimConfig
+from lsevo.sim.config import Impl, SimConfig
 from lsevo.sim.simulators.base import Batch, Bodies, Lanes, Simulator, lane_count, where
 from lsevo.sim.simulators.mjx import MjxJax, MjxWarp
 from lsevo.sim.simulators.mujoco_c import MujocoC
@@ -25,7 +25,7 @@ SIMULATORS: dict[str, type[Simulator]] = {"c": MujocoC, "jax": MjxJax, "warp": M
 __all__ = ["SIMULATORS", "Batch", "Bodies", "Lanes", "Simulator", "build", "lane_count", "where"]
 
 
-def kind(impl: str) -> type[Simulator]:
+def kind(impl: Impl) -> type[Simulator]:
     """The simulator class of a resolved impl; ValueError for "auto" or an unknown name."""
     try:
         return SIMULATORS[impl]
@@ -41,7 +41,7 @@ def build(
     periods: int,
     names: Sequence[str],
     bodies: Sequence[Module],
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     lanes: Lanes | None = None,
     layout: Layout | None = None,
     groups: Sequence[Sequence[int]] | None = None,

@@ -46,7 +46,7 @@ class Bodies:
 
     names: tuple[str, ...]
     bodies: tuple[Module, ...]
-    rule: cpg.Rule = "within2"
+    rule: cpg.Rule = cpg.DEFAULT_RULE
     layout: Layout | None = None
 
 

@@ -44,7 +44,7 @@ def mjx_batch(
     names: Sequence[str],
     bodies: Sequence[Module],
     cfg: SimConfig,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     base: Layout | None = None,
 ) -> MjxBatch:
     """The padded batch of these bodies (grown from layout `base` where given), its wirings

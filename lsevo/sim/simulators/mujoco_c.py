@@ -26,10 +26,12 @@ class CBatch(Batch):
 
     models: tuple[mujoco.MjModel, ...] = ()
     bodies: tuple[Module, ...] = ()  # what a cluster's workers build
-    rule: str = "within2"  # the CPG neighbour rule of `nets`
+    rule: cpg.Rule = cpg.DEFAULT_RULE  # the CPG neighbour rule of `nets`
 
 
-def c_batch(names: Sequence[str], bodies: Sequence[Module], cfg: SimConfig, rule: str) -> CBatch:
+def c_batch(
+    names: Sequence[str], bodies: Sequence[Module], cfg: SimConfig, rule: cpg.Rule
+) -> CBatch:
     """The bodies' own models and networks; a row is as wide as the widest body's parameters."""
     nets = tuple(cpg.network(body, rule) for body in bodies)
     models = tuple(mj_model(body, cfg) for body in bodies)
