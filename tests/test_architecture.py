@@ -2,6 +2,7 @@
 the layers below it, and the layers that claim to need no JAX import none."""
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -124,3 +125,14 @@ def test_the_default_neighbour_rule_has_one_home():
         if value == "within2"
     }
     assert spelt == {"lsevo/sim/config.py", "lsevo/sim/cpg.py"}
+
+
+def test_one_module_tells_the_simulators_apart_by_name():
+    """Only lsevo.sim.config compares an impl to a simulator's name (`runs_c`, `runs_warp`);
+    the others ask it."""
+    comparing = {
+        str(path.relative_to(PACKAGE.parent))
+        for _, path in _modules()
+        if re.search(r"impl ==", path.read_text())
+    }
+    assert comparing == {"lsevo/sim/config.py"}

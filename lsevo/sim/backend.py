@@ -29,9 +29,7 @@ import numpy as np
 with contextlib.redirect_stdout(io.StringIO()):  # MJX prints to stdout when warp is absent
     from mujoco import mjx
 
-from lsevo.sim.config import IMPLS, Impl, SimConfig
-
-MJX_IMPLS = ("jax", "warp")
+from lsevo.sim.config import IMPLS, Impl, SimConfig, runs_warp
 
 # Most contacts MuJoCo's collision functions make for a pair of geom types (plane, sphere,
 # capsule, box); any other pair may make up to mjMAXCONPAIR.
@@ -65,7 +63,7 @@ def resolved(cfg: SimConfig, impl: Impl | None = None) -> SimConfig:
 
 def check_available(impl: Impl) -> None:
     """Raise a clear error if the simulator cannot run here (Warp not installed)."""
-    if impl == "warp":
+    if runs_warp(impl):
         try:
             import warp  # noqa: F401
         except ImportError:
@@ -103,7 +101,7 @@ def capacity(model: mujoco.MjModel, pairs: np.ndarray) -> tuple[int, int]:
 
 def put_model(model: mujoco.MjModel, impl: Impl, batch_sizes: dict[str, int] | None = None):
     """The mjx.Model of `model` for an MJX implementation (Warp: overflow prints off)."""
-    if impl == "jax":
+    if not runs_warp(impl):
         return mjx.put_model(model)
     check_available(impl)
     mx = mjx.put_model(model, impl="warp", batch_sizes=batch_sizes)
@@ -126,7 +124,7 @@ def reset_data(model: mujoco.MjModel, mx, lanes: int):
 
 def is_warp(mx) -> bool:
     """Whether an mjx.Model runs on MuJoCo Warp."""
-    return mx.impl == mjx.Impl.WARP
+    return runs_warp(mx.impl.value)
 
 
 # Warp's overflow bits that mean a trial's physics went wrong (buffers, collision); solver

@@ -23,6 +23,19 @@ RULES: tuple[Rule, ...] = get_args(Rule)
 DEFAULT_RULE: Rule = "within2"
 
 
+def runs_c(impl: str) -> bool:
+    """Whether `impl` is MuJoCo C, which steps each body's own model: built lean, its floor
+    contacts boxes unless `collision` says otherwise. The one place that tells the simulators
+    apart by name, with `runs_warp`; every other impl but "auto" is MJX's."""
+    return impl == "c"
+
+
+def runs_warp(impl: str) -> bool:
+    """Whether `impl` is MJX on MuJoCo Warp, whose batches carry per-world model fields and
+    whose data holds contact buffers sized for a batch (lsevo.sim.backend)."""
+    return impl == "warp"
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Physics and servo settings of a trial; the defaults are lsevo's fast MJX settings."""
@@ -103,13 +116,13 @@ class SimConfig:
         the simulator (boxes on MuJoCo C; spheres on MJX, or while impl is unresolved)."""
         if self.collision != "auto":
             return self.collision
-        return "boxes" if self.impl == "c" else "spheres"
+        return "boxes" if runs_c(self.impl) else "spheres"
 
     @property
     def lean(self) -> bool:
         """Whether the model is built in MuJoCo C's lean form (lsevo.sim.mjcf): robot-floor
         contacts as explicit pairs, no island pass; the same physics, bitwise."""
-        return self.impl == "c" and not self.self_collision
+        return runs_c(self.impl) and not self.self_collision
 
     @property
     def substeps(self) -> int:

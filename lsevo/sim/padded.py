@@ -50,7 +50,7 @@ import numpy as np
 from lsevo.robots.body import Module
 from lsevo.sim import backend
 from lsevo.sim.backend import mjx
-from lsevo.sim.config import SimConfig
+from lsevo.sim.config import SimConfig, runs_warp
 from lsevo.sim.mjcf import mj_model
 from lsevo.sim.trial import scatter
 from lsevo.sim.union import (
@@ -295,7 +295,7 @@ def _batch(
     costs: Sequence[Cost],
 ) -> PaddedBatch:
     """A PaddedBatch of these models, with the stacked mjx.Model and reset states."""
-    if cfg.impl == "warp":
+    if runs_warp(cfg.impl):
         mjx_model, data0 = backend.stack_warp(models), None
     else:
         first, mjx_model = _stack_models(models)

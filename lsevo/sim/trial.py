@@ -28,7 +28,7 @@ from mujoco import rollout as mj_rollout
 from lsevo.robots.body import Module
 from lsevo.sim import backend, cpg
 from lsevo.sim.backend import mjx
-from lsevo.sim.config import SimConfig
+from lsevo.sim.config import SimConfig, runs_c
 from lsevo.sim.mjcf import mj_model
 
 
@@ -180,7 +180,7 @@ def make_trial(
     net = cpg.network(body, rule)
     periods = num_periods(seconds, cfg)
     model = mj_model(body, cfg)
-    if cfg.impl == "c":
+    if runs_c(cfg.impl):
         run = lambda p: speeds_c_many([(model, net, np.asarray(p))], cfg, periods, threads)[0]  # noqa: E731
     else:
         mx = backend.put_model(model, cfg.impl)

@@ -4,7 +4,7 @@ One module per simulator, each a class that follows `Simulator` (lsevo.sim.simul
 `mujoco_c` (MuJoCo's C simulator on a thread pool or a Dask cluster) and `mjx` (MJX-JAX and
 MJX over MuJoCo Warp, jitted and vmapped over padded batches). `SIMULATORS` maps
 `SimConfig.impl` to its class, and `build` chooses from it, once. A new simulator is its
-module, its line in `SIMULATORS` and its name in `lsevo.sim.config.IMPLS`.
+module, its line in `SIMULATORS` and its name in `lsevo.sim.config.Impl`.
 """
 
 from __future__ import annotations
