@@ -27,7 +27,7 @@ import numpy as np
 
 from lsevo import runtime
 from lsevo.cli import simulation_setting
-from lsevo.experiment.config import setting_label, sim_config
+from lsevo.experiment.config import setting_label
 from lsevo.robots import suite
 from lsevo.runtime import cpu_linalg
 from lsevo.sim import backend, simulators
@@ -119,7 +119,8 @@ def main() -> None:
         cpu_linalg.install(lapack=lapack)
         for impl in args.impl.split(","):
             rows += [
-                {"setting": label, **r} for r in measure(names, sim_config(changes), impl, args)
+                {"setting": label, **r}
+                for r in measure(names, SimConfig.from_dict(changes, label), impl, args)
             ]
     cpu_linalg.install()
     meta = {

@@ -39,7 +39,7 @@ from scipy import stats
 
 from lsevo import learners, runtime
 from lsevo.cli import at_least, simulation_setting
-from lsevo.experiment.config import setting_label, sim_config
+from lsevo.experiment.config import setting_label
 from lsevo.robots import suite
 from lsevo.sim import cpg
 from lsevo.sim.config import REFERENCE, SimConfig
@@ -236,7 +236,9 @@ def run_settings(args: argparse.Namespace) -> None:
     device = str(jax.devices()[0]) if args.engine == "mjx" else "MuJoCo C (CPU)"
     out = {"seconds": selected["seconds"], "engine": args.engine, "device": device, "settings": []}
     for changes in settings:
-        cfg = FAST.replace(**{key: getattr(sim_config(changes), key) for key in changes})
+        cfg = FAST.replace(
+            **{key: getattr(SimConfig.from_dict(changes, "--setting"), key) for key in changes}
+        )
         rows, wall, simulated = {}, 0.0, 0.0
         row = {"changes": changes, "forwards_per_s": forwards_per_second(cfg), "robots": rows}
         out["settings"].append(row)

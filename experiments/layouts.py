@@ -22,13 +22,14 @@ import numpy as np
 from lsevo.experiment import config
 from lsevo.robots.body import parse
 from lsevo.sim import union
+from lsevo.sim.config import SimConfig
 from lsevo.store import generations
 
 
 def replay(out: str, max_growth: float) -> dict:
     """New layouts and cost ratios of a directory's generations under one setting."""
     manifest = generations.read_manifest(Path(out))
-    sim = config.sim_config(manifest["config"]["simulation"])
+    sim = SimConfig.from_dict(manifest["config"]["simulation"], out)
     layout, new, ratios = None, 0, []
     for record in generations.read(out):
         bodies = [parse(b["body"]) for b in record["born"]]

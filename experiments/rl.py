@@ -45,6 +45,7 @@ from lsevo.experiment import config, runner
 from lsevo.rl import ppo
 from lsevo.rl.envs import RobotEnv
 from lsevo.robots import suite
+from lsevo.runtime import checks
 from lsevo.store import files, results
 
 RUNS = "runs"
@@ -96,11 +97,11 @@ def load(path: str | Path) -> Config:
     shared = config.shared(data, str(path), seconds, "experiment.trial_seconds", engine=())
     try:
         cfg = Config(
-            robots=tuple(names),
-            repetitions=int(exp["repetitions"]),
-            budget=int(exp["budget"]),
+            robots=checks.names("experiment.robots", list(names)),
+            repetitions=checks.positive_integer("experiment.repetitions", exp["repetitions"]),
+            budget=checks.positive_integer("experiment.budget", exp["budget"]),
             shared=shared,
-            seed=int(exp.get("seed", 0)),
+            seed=checks.integer("experiment.seed", exp.get("seed", 0), 0),
             ppo=ppo.PPOConfig.from_dict(data.get("ppo", {})),
         )
         for name in cfg.robots:
@@ -108,8 +109,6 @@ def load(path: str | Path) -> Config:
         cfg.ppo.check(cfg.budget, shared.periods)
     except (ValueError, TypeError, LookupError) as e:
         raise ValueError(f"{path}: {e.args[0] if e.args else e}") from e
-    if not cfg.robots or cfg.repetitions < 1 or cfg.budget < 1:
-        raise ValueError(f"{path}: needs robots, repetitions >= 1 and budget >= 1")
     return cfg
 
 

@@ -88,3 +88,11 @@ def test_a_simulation_setting_is_checked_like_the_file():
     }
     with pytest.raises(config.ConfigError, match="simulation.timestep must be a number"):
         config.simulation_changes('timestep = "x"')
+
+
+def test_a_config_mistake_below_the_toml_layer_is_a_config_error(tmp_path):
+    """The shared checks (lsevo.runtime.checks) raise CheckError; a config says ConfigError."""
+    path = tmp_path / "bad.toml"
+    path.write_text(EXPERIMENT.replace("budget = 60", "budget = 0"))
+    with pytest.raises(config.ConfigError, match="experiment.budget must be a positive integer"):
+        config.load(path)

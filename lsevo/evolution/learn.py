@@ -32,7 +32,6 @@ import pandas as pd
 
 from lsevo import runtime
 from lsevo.engine import Engine, Plan, Robot, Run, typed_key
-from lsevo.experiment.config import sim_config
 from lsevo.experiment.track import OnTick, Ticks
 from lsevo.robots.body import Module, hinge_paths, validate
 from lsevo.robots.body import format as notation
@@ -152,7 +151,8 @@ def learn(
 
     `learner` is one of lsevo.learners.NAMES with `settings` overriding its config; `key` one
     PRNG key or one per body; `inherited[i]`, optional, body i's (parent body, parent params).
-    `simulation` overrides lsevo.sim.config.SimConfig, or is the SimConfig itself (an
+    `simulation` overrides lsevo.sim.config.SimConfig, checked as a TOML [simulation] table is
+    (`SimConfig.from_dict`: a CheckError of the same one line), or is the SimConfig itself (an
     evolutionary loop passes the one its config parsed); `lane_growth` and `max_waste` are the
     engine's (lsevo.sim.config.Lanes). `layout`: simulate all bodies in one padded batch
     grown from it (`lsevo.sim.union.grown`), so that calls whose batches share a layout and a
@@ -178,7 +178,11 @@ def learn(
     names = [notation(body) for body in bodies]
     # Body i is robot i (a body given twice is simulated twice, as a repetition of the first).
     repetitions = [names[:i].count(name) for i, name in enumerate(names)]
-    sim = simulation if isinstance(simulation, SimConfig) else sim_config(dict(simulation or {}))
+    sim = (
+        simulation
+        if isinstance(simulation, SimConfig)
+        else SimConfig.from_dict(simulation or {}, "lsevo.learn")
+    )
     plan = Plan(
         robots=tuple(Robot(name, body) for name, body in zip(names, bodies, strict=True)),
         runs=tuple(

@@ -45,7 +45,6 @@ after an interruption (which loses at most the generation in flight) equals an u
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -66,6 +65,7 @@ from lsevo.experiment.runner import open_directory
 from lsevo.robots.body import Module, parse
 from lsevo.robots.body import format as notation
 from lsevo.robots.traits import traits
+from lsevo.runtime import checks
 from lsevo.sim.union import Layout, grown
 from lsevo.store import checkpoint, generations
 from lsevo.store.files import json_value
@@ -135,36 +135,25 @@ _LEARNING = {"learner", "budget", "trial_seconds"}
 _ENGINE = ("lane_growth", "max_waste", "union", "max_growth")  # [engine] here: no checkpoints
 
 
-def _integer(where: str, value: Any, minimum: int) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
-        raise ConfigError(f"{where} must be an integer >= {minimum}, got {value!r}")
-    return value
-
-
-def _number(where: str, value: Any, low: float, high: float = math.inf) -> float:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not low <= value <= high:
-        raise ConfigError(f"{where} must be a number in [{low}, {high}], got {value!r}")
-    return float(value)
-
-
 def _section(data: dict, name: str, required: set[str], optional: set[str], where: str) -> dict:
     """A table with exactly the required keys and some of the optional ones."""
     table = data.get(name)
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: missing [{name}] section")
-    config.check_keys(where, name, table, required | optional)
+    checks.check_keys(where, name, table, required | optional)
     missing = sorted(required - set(table))
     if missing:
         raise ConfigError(f"{where}: [{name}] lacks {', '.join(missing)}")
     return table
 
 
+@config.config_errors
 def from_dict(data: dict[str, Any], where: str = "config") -> EvolveConfig:
     """Check a parsed TOML document and build the configuration; ConfigError names the key."""
     known = {"evolution", "learning", *config.SHARED}
     unknown = sorted(set(data) - known)
     if unknown:
-        raise ConfigError(f"{where}: unknown section(s) {unknown}{config.misspelt(unknown, known)}")
+        raise ConfigError(f"{where}: unknown section(s) {unknown}{checks.misspelt(unknown, known)}")
     evo = _section(data, "evolution", _EVOLUTION, _EVOLUTION_OPTIONAL, where)
     learning = _section(data, "learning", _LEARNING, set(), where)
     if evo["mode"] not in MODES:
@@ -174,7 +163,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> EvolveConfig:
             f"{where}: learning.learner: unknown learner {learning['learner']!r}; "
             f"valid: {list(learners.NAMES)}"
         )
-    budget = _integer(f"{where}: learning.budget", learning["budget"], 0)
+    budget = checks.integer(f"{where}: learning.budget", learning["budget"], 0)
     # The shared sections and the trial, checked with the learner and budget the newborns
     # use: budget 0 uses none of [learners.*], which is kept as written.
     learner, trials = (learning["learner"], budget) if budget else _NO_LEARNING
@@ -190,19 +179,19 @@ def from_dict(data: dict[str, Any], where: str = "config") -> EvolveConfig:
     if union not in UNIONS:
         raise ConfigError(f"{where}: engine.union must be one of {UNIONS}, got {union!r}")
     return EvolveConfig(
-        population=_integer(f"{where}: evolution.population", evo["population"], 1),
-        offspring=_integer(f"{where}: evolution.offspring", evo["offspring"], 1),
-        generations=_integer(f"{where}: evolution.generations", evo["generations"], 1),
-        max_modules=_integer(f"{where}: evolution.max_modules", evo["max_modules"], 2),
+        population=checks.integer(f"{where}: evolution.population", evo["population"], 1),
+        offspring=checks.integer(f"{where}: evolution.offspring", evo["offspring"], 1),
+        generations=checks.integer(f"{where}: evolution.generations", evo["generations"], 1),
+        max_modules=checks.integer(f"{where}: evolution.max_modules", evo["max_modules"], 2),
         mode=evo["mode"],
-        crossover=_number(f"{where}: evolution.crossover", evo.get("crossover", 0.5), 0, 1),
-        tournament=_integer(f"{where}: evolution.tournament", evo.get("tournament", 2), 1),
-        seed=_integer(f"{where}: evolution.seed", evo.get("seed", 0), 0),
+        crossover=checks.number(f"{where}: evolution.crossover", evo.get("crossover", 0.5), 0, 1),
+        tournament=checks.integer(f"{where}: evolution.tournament", evo.get("tournament", 2), 1),
+        seed=checks.integer(f"{where}: evolution.seed", evo.get("seed", 0), 0),
         learner=learning["learner"],
         budget=budget,
         shared=shared,
         union=union,
-        max_growth=_number(f"{where}: engine.max_growth", engine.get("max_growth", 1.0), 0),
+        max_growth=checks.number(f"{where}: engine.max_growth", engine.get("max_growth", 1.0), 0),
     )
 
 

@@ -34,9 +34,9 @@
 
 Every mistake is a ConfigError that names the file and the key (an unknown key with the valid
 one it most likely misspells), found before JAX or a simulator is imported where the check
-needs neither (keys, types, robots), so that a typo is reported at once. A [simulation] value must
-have the type of its SimConfig default (a number for a float, a list of numbers for a tuple),
-be finite, and positive where `POSITIVE` says so.
+needs neither (keys, types, robots), so that a typo is reported at once. The checks are the
+shared ones (lsevo.runtime.checks), [simulation] is SimConfig's own (`SimConfig.from_dict`,
+which `lsevo.learn` calls too); `config_errors` raises their CheckError as a ConfigError.
 
 The sections [learners.*], [simulation], [controller] and the lane settings of [engine] are
 shared with the evolution config (lsevo.evolution.loop) and the RL one (experiments/rl.py):
@@ -45,22 +45,41 @@ shared with the evolution config (lsevo.evolution.loop) and the RL one (experime
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
-import math
+import functools
 import tomllib
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ParamSpec, TypeVar
 
 from lsevo.robots import suite
 from lsevo.robots.body import BodyError
+from lsevo.runtime import checks
+from lsevo.runtime.checks import CheckError, check_keys, misspelt
 from lsevo.sim.config import DEFAULT_RULE, RULES, Lanes, Rule, SimConfig
 
 
-class ConfigError(ValueError):
-    """A malformed or impossible experiment configuration."""
+class ConfigError(CheckError):
+    """A malformed or impossible experiment configuration: the TOML layer's CheckError."""
+
+
+P, T = ParamSpec("P"), TypeVar("T")
+
+
+def config_errors(parse: Callable[P, T]) -> Callable[P, T]:
+    """`parse` with the CheckError of a check below it (lsevo.runtime.checks, SimConfig's)
+    raised as a ConfigError of the same message: every mistake in a config is a ConfigError."""
+
+    @functools.wraps(parse)
+    def checked(*args: P.args, **kwargs: P.kwargs) -> T:
+        try:
+            return parse(*args, **kwargs)
+        except ConfigError:
+            raise
+        except CheckError as e:
+            raise ConfigError(str(e)) from None
+
+    return checked
 
 
 @dataclass(frozen=True)
@@ -121,81 +140,15 @@ class ExperimentConfig:
         }
 
 
-def sim_config(simulation: dict[str, Any]) -> SimConfig:
-    """SimConfig from a [simulation] table (TOML arrays become tuples)."""
-    return SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in simulation.items()})
-
-
-POSITIVE = frozenset(
-    {"timestep", "control_period", "iterations", "ls_iterations", "corners", "unroll", "kp"}
-    | {"corner_radius", "joint_range", "torque_limit", "speed_limit"}
-)
-
-
-def _number(value: Any) -> bool:
-    """An int or a float, not a bool."""
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _simulation_value(where: str, key: str, value: Any) -> None:
-    """ConfigError unless `value` fits SimConfig field `key` (module docstring)."""
-    default = getattr(SimConfig(), key)
-    if isinstance(default, bool | str):
-        meaning = "true or false" if isinstance(default, bool) else "a string"
-        fits, numbers = isinstance(value, type(default)), []
-    elif isinstance(default, tuple):
-        meaning = f"a list of {len(default)} numbers"
-        fits = isinstance(value, list) and len(value) == len(default)
-        numbers = list(value) if fits else []
-        fits = fits and all(map(_number, numbers))
-    else:
-        meaning = "an integer" if isinstance(default, int) else "a number"
-        fits = _number(value) and (isinstance(value, int) or isinstance(default, float))
-        numbers = [value]
-    if fits and numbers:
-        meaning += ", finite" + (" and > 0" if key in POSITIVE else "")
-        fits = all(math.isfinite(v) and (v > 0 or key not in POSITIVE) for v in numbers)
-    if not fits:
-        raise ConfigError(f"{where}: simulation.{key} must be {meaning}, got {value!r}")
-
-
-def misspelt(unknown: Iterable[str], valid: Iterable[str]) -> str:
-    """What each unknown name most likely misspells, for a message: " ('budjet': did you mean
-    'budget'?)", or "" where none is close."""
-    valid = sorted(valid)
-    hints = [
-        f"{name!r}: did you mean {close[0]!r}?"
-        for name in sorted(unknown)
-        if (close := difflib.get_close_matches(name, valid, n=1))
-    ]
-    return f" ({'; '.join(hints)})" if hints else ""
-
-
-def check_keys(where: str, section: str, table: dict[str, Any], valid: Iterable[str]) -> None:
-    """ConfigError naming the keys of [section] outside `valid`, and what they misspell."""
-    valid = set(valid)
-    unknown = sorted(set(table) - valid)
-    if unknown:
-        raise ConfigError(
-            f"{where}: unknown key(s) in [{section}]: {unknown}{misspelt(unknown, valid)}; "
-            f"valid: {sorted(valid)}"
-        )
-
-
+@config_errors
 def check_simulation(where: str, table: Any) -> dict[str, Any]:
-    """A [simulation] table, its keys and value types checked; ConfigError naming the key."""
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where}: [simulation] must be a table, got {table!r}")
-    check_keys(where, "simulation", table, _SIM_FIELDS)
-    for key, value in table.items():
-        _simulation_value(where, key, value)
-    try:
-        sim_config(table)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"{where}: [simulation]: {e}") from None
+    """A [simulation] table as written, checked by `SimConfig.from_dict`; ConfigError naming
+    the key."""
+    SimConfig.from_dict(table, where)
     return table
 
 
+@config_errors
 def simulation_changes(text: str) -> dict[str, Any]:
     """Overrides of SimConfig written as the fields of a TOML inline table, as on a command
     line (`integrator = "Euler", timestep = 0.0025`); ConfigError naming the text."""
@@ -218,26 +171,11 @@ def waste_to_data(max_waste: float) -> float | str:
 
 SHARED = ("learners", "simulation", "controller", "engine")  # the sections `shared` parses
 LANES = ("lane_growth", "max_waste", "threads", "cluster")  # the [engine] keys it parses
-_SIM_FIELDS = {f.name for f in dataclasses.fields(SimConfig)}
 _REQUIRED = ("learners", "robots", "repetitions", "budget", "trial_seconds")
 
 
-def _positive_int(where: str, value: Any) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-        raise ConfigError(f"{where} must be a positive integer, got {value!r}")
-    return value
-
-
-def _names(where: str, value: Any) -> tuple[str, ...]:
-    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
-        raise ConfigError(f"{where} must be a non-empty list of strings, got {value!r}")
-    if len(set(value)) != len(value):
-        raise ConfigError(f"{where} lists a name twice: {value!r}")
-    return tuple(value)
-
-
 def _robots(where: str, value: Any) -> tuple[str, ...]:
-    names = tuple(suite.names()) if value == "suite" else _names(where, value)
+    names = tuple(suite.names()) if value == "suite" else checks.names(where, value)
     for name in names:
         try:
             suite.resolve(name)
@@ -252,7 +190,7 @@ def _learner_names(where: str, value: Any) -> tuple[str, ...]:
     """A list of learner names, each one of lsevo.learners.NAMES."""
     from lsevo import learners  # JAX: only once the cheaper checks have passed
 
-    names = _names(where, value)
+    names = checks.names(where, value)
     for name in names:
         if name not in learners.NAMES:
             raise ConfigError(
@@ -260,13 +198,6 @@ def _learner_names(where: str, value: Any) -> tuple[str, ...]:
                 f"valid: {list(learners.NAMES)}"
             )
     return names
-
-
-def _seconds(where: str, seconds: Any) -> float:
-    """A trial length: a positive, finite number."""
-    if not _number(seconds) or not (math.isfinite(seconds) and seconds > 0):
-        raise ConfigError(f"{where} must be a positive, finite number, got {seconds!r}")
-    return float(seconds)
 
 
 def _tables(data: dict[str, Any], where: str, names: Sequence[str]) -> None:
@@ -291,17 +222,18 @@ def _lanes(where: str, engine: dict[str, Any]) -> Lanes:
         )
     threads = engine.get("threads")
     if threads is not None:
-        _positive_int(f"{where}: engine.threads", threads)
-    growth = _positive_int(f"{where}: engine.lane_growth", engine.get("lane_growth", 2))
+        checks.positive_integer(f"{where}: engine.threads", threads)
+    growth = checks.positive_integer(f"{where}: engine.lane_growth", engine.get("lane_growth", 2))
     if growth < 2:
         raise ConfigError(f"{where}: engine.lane_growth must be at least 2")
     max_waste = engine.get("max_waste", 2.0)
     max_waste = float("inf") if max_waste == "inf" else max_waste  # JSON has no infinity
-    if not isinstance(max_waste, int | float) or isinstance(max_waste, bool) or not max_waste >= 0:
+    if not checks.is_number(max_waste) or not max_waste >= 0:
         raise ConfigError(f"{where}: engine.max_waste must be a number >= 0 or inf (one batch)")
     return Lanes(growth, float(max_waste), threads, address)
 
 
+@config_errors
 def shared(
     data: dict[str, Any],
     where: str,
@@ -327,14 +259,15 @@ def shared(
         The sections parsed, the SimConfig built and the trial's periods counted once.
     """
     _tables(data, where, SHARED)
-    trial_seconds = _seconds(f"{where}: {seconds_key}", trial_seconds)
+    trial_seconds = checks.positive_finite(f"{where}: {seconds_key}", trial_seconds)
     settings = data.get("learners", {})
     for name, values in settings.items():
         if name not in names or not isinstance(values, dict):
             raise ConfigError(
                 f"{where}: [learners.{name}] is not a table of a learner the runs use {list(names)}"
             )
-    simulation = check_simulation(where, data.get("simulation", {}))
+    simulation = data.get("simulation", {})
+    sim = SimConfig.from_dict(simulation, where)
     table = data.get("engine", {})
     unknown = set(table) - set(engine)
     if unknown:
@@ -348,7 +281,6 @@ def shared(
     controller = data.get("controller", {})
     if set(controller) - {"neighbours"} or controller.get("neighbours", DEFAULT_RULE) not in RULES:
         raise ConfigError(f"{where}: [controller] takes only neighbours = one of {RULES}")
-    sim = sim_config(simulation)
     try:
         periods = num_periods(trial_seconds, sim)
     except ValueError as e:
@@ -369,6 +301,7 @@ def shared(
     )
 
 
+@config_errors
 def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     """Check a parsed TOML document and build the configuration; ConfigError names the key."""
     known = {"experiment", *SHARED}
@@ -391,10 +324,10 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     if not isinstance(preset, str):
         raise ConfigError(f"{where}: experiment.preset must be a string, got {preset!r}")
     seed = exp.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+    if not checks.is_integer(seed) or seed < 0:
         raise ConfigError(f"{where}: experiment.seed must be a non-negative integer")
-    budget = _positive_int(f"{where}: experiment.budget", exp["budget"])
-    repetitions = _positive_int(f"{where}: experiment.repetitions", exp["repetitions"])
+    budget = checks.positive_integer(f"{where}: experiment.budget", exp["budget"])
+    repetitions = checks.positive_integer(f"{where}: experiment.repetitions", exp["repetitions"])
     names = _learner_names(f"{where}: experiment.learners", exp["learners"])
     sections = shared(data, where, exp["trial_seconds"], "experiment.trial_seconds", names, budget)
     engine = data.get("engine", {})
@@ -405,7 +338,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
         budget=budget,
         shared=sections,
         seed=seed,
-        checkpoint_every=_positive_int(
+        checkpoint_every=checks.positive_integer(
             f"{where}: engine.checkpoint_every", engine.get("checkpoint_every", 1)
         ),
         preset=preset,

@@ -41,8 +41,9 @@ import pandas as pd
 
 from lsevo.engine import Engine, PhaseClock
 from lsevo.experiment import plan
-from lsevo.experiment.config import ExperimentConfig, Shared, sim_config
+from lsevo.experiment.config import ExperimentConfig, Shared
 from lsevo.experiment.track import OnTick, Ticks, best_fitness
+from lsevo.runtime.checks import CheckError
 from lsevo.runtime.hosts import any_process, is_key, to_host
 from lsevo.sim import backend
 from lsevo.sim.config import Impl, SimConfig
@@ -134,7 +135,10 @@ def ran_with(manifest: dict, where: str) -> SimConfig:
     if then is None:
         raise ExperimentError(f"{where}: the manifest records no physics settings")
     fields = {f.name for f in dataclasses.fields(SimConfig)}
-    return sim_config({k: v for k, v in then.items() if k in fields})
+    try:
+        return SimConfig.from_dict({k: v for k, v in then.items() if k in fields}, where)
+    except CheckError as e:
+        raise ExperimentError(str(e)) from e
 
 
 def physics(cfg: Configured, impl: Impl | None = None) -> dict[str, Any]:

@@ -19,6 +19,7 @@ import jax
 
 from lsevo.learners import base, bo, evosax, nipes, random_search, revde
 from lsevo.learners.base import Progress, Strategy
+from lsevo.runtime import checks
 
 __all__ = ["NAMES", "Progress", "Strategy", "make", "register", "run"]
 
@@ -85,8 +86,8 @@ def make(name: str, num_dims: int, budget: int = 300, **overrides: Any) -> Strat
     if name not in _LEARNERS:
         raise ValueError(f"unknown learner {name!r}; valid names: {list(NAMES)}")
     config_cls, build = _LEARNERS[name]
-    num_dims = base.check_size(num_dims, "num_dims")
-    budget = base.check_size(budget, "budget")
+    num_dims = checks.integer("num_dims", num_dims)
+    budget = checks.integer("budget", budget)
     return build(base.configure(config_cls, overrides, name), num_dims, budget)
 
 

@@ -22,7 +22,6 @@ exactly (bitwise) as if ``x0`` did not exist.
 from __future__ import annotations
 
 import dataclasses
-import operator
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
@@ -99,29 +98,6 @@ def configure(cls: type[Config], overrides: Mapping[str, Any], name: str) -> Con
     if unknown:
         raise ValueError(f"unknown setting(s) {unknown} for learner {name!r}; valid: {valid}")
     return cls(**overrides)
-
-
-def check_size(value: Any, what: str, minimum: int = 1) -> int:
-    """``value`` as an int >= ``minimum``.
-
-    Args:
-        value: an integer (``operator.index``-able, not a bool).
-        what: its name, for the error message.
-        minimum: the smallest valid value.
-
-    Returns:
-        The int.
-
-    Raises:
-        ValueError: naming ``what``, for anything else.
-    """
-    try:
-        number = operator.index(value)
-    except TypeError:
-        raise ValueError(f"{what} must be an integer, got {value!r}") from None
-    if isinstance(value, bool) or number < minimum:
-        raise ValueError(f"{what} must be an integer >= {minimum}, got {value!r}")
-    return number
 
 
 def check_budget(budget: int, design: int, what: str) -> None:

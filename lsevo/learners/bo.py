@@ -23,6 +23,7 @@ import optax
 from jax import lax
 
 from lsevo.learners import base
+from lsevo.runtime import checks
 
 Array = jax.Array
 
@@ -45,8 +46,8 @@ class BOConfig(base.Config):
     def __post_init__(self) -> None:
         super().__post_init__()
         for name in ("init_samples", "num_candidates", "num_starts"):
-            base.check_size(getattr(self, name), name)
-        base.check_size(self.num_steps, "num_steps", 0)
+            checks.integer(name, getattr(self, name))
+        checks.integer("num_steps", self.num_steps, 0)
         if self.num_starts > self.num_candidates:
             raise ValueError("num_starts must not exceed num_candidates")
         if min(self.variance, self.length_scale, self.noise, self.fitness_scale) <= 0:

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from lsevo.learners import base, cmaes
+from lsevo.runtime import checks
 
 Array = jax.Array
 
@@ -39,7 +40,7 @@ class EvosaxConfig(base.Config):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        base.check_size(self.population_size, "population_size", 2)
+        checks.integer("population_size", self.population_size, 2)
         if self.std_init is not None and not self.std_init > 0:
             raise ValueError(f"std_init must be > 0, got {self.std_init!r}")
 

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from lsevo.learners import base, cmaes, novelty, restarts
+from lsevo.runtime import checks
 
 Array = jax.Array
 
@@ -50,9 +51,9 @@ class NIPESConfig(base.Config):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        base.check_size(self.popsize, "popsize", 2)
-        base.check_size(self.stagnation_window, "stagnation_window", 2)
-        base.check_size(self.novelty_k, "novelty_k")
+        checks.integer("popsize", self.popsize, 2)
+        checks.integer("stagnation_window", self.stagnation_window, 2)
+        checks.integer("novelty_k", self.novelty_k)
         if self.restart_rule not in restarts.RULES:
             raise ValueError(
                 f"restart_rule must be one of {restarts.RULES}, got {self.restart_rule!r}"

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from lsevo.learners import base
+from lsevo.runtime import checks
 
 Array = jax.Array
 
@@ -25,7 +26,7 @@ class RandomConfig(base.Config):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        base.check_size(self.batch_size, "batch_size")
+        checks.integer("batch_size", self.batch_size)
 
 
 class RandomState(NamedTuple):

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from lsevo.learners import base
+from lsevo.runtime import checks
 
 Array = jax.Array
 
@@ -46,8 +47,8 @@ class RevDEConfig(base.Config):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        base.check_size(self.num_parents, "num_parents", 2)
-        base.check_size(self.init_size, "init_size", self.num_parents)
+        checks.integer("num_parents", self.num_parents, 2)
+        checks.integer("init_size", self.init_size, self.num_parents)
         if not (0 < self.F <= 2 and 0 <= self.CR <= 1):
             raise ValueError("F must be in (0, 2] and CR in [0, 1]")
 

@@ -5,8 +5,12 @@ neighbour rule, as Literal types (here, without JAX, for every layer that parses
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal, get_args, get_origin, get_type_hints
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+from lsevo.runtime.checks import CheckError, check_keys, is_number
 
 # The string-valued settings, each a Literal: its values are what SimConfig accepts.
 Impl = Literal["auto", "jax", "warp", "c"]  # simulators: see SimConfig.impl, lsevo.sim.backend
@@ -131,6 +135,53 @@ class SimConfig:
 
     def replace(self, **changes) -> SimConfig:
         return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, table: Any, where: str) -> SimConfig:
+        """The SimConfig of a [simulation] table (or `lsevo.learn`'s `simulation`), checked:
+        CheckError, one line naming `where` and the key, for an unknown key, a value that does
+        not fit its field (`check_value`) or settings that do not fit together. Lists become
+        tuples (TOML and JSON have no tuples)."""
+        if not isinstance(table, Mapping):
+            raise CheckError(f"{where}: [simulation] must be a table, got {table!r}")
+        check_keys(where, "simulation", table, (f.name for f in dataclasses.fields(cls)))
+        for key, value in table.items():
+            check_value(where, key, value)
+        try:
+            return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+        except (TypeError, ValueError) as e:
+            raise CheckError(f"{where}: [simulation]: {e}") from None
+
+
+# The settings a [simulation] table must give a positive value.
+POSITIVE = frozenset(
+    {"timestep", "control_period", "iterations", "ls_iterations", "corners", "unroll", "kp"}
+    | {"corner_radius", "joint_range", "torque_limit", "speed_limit"}
+)
+
+
+def check_value(where: str, key: str, value: Any) -> None:
+    """CheckError unless `value` fits SimConfig field `key`: the type of its default (a number
+    for a float, a list or tuple of as many numbers for a tuple), finite, and positive where
+    POSITIVE says so."""
+    default = getattr(SimConfig(), key)
+    if isinstance(default, bool | str):
+        meaning = "true or false" if isinstance(default, bool) else "a string"
+        fits, numbers = isinstance(value, type(default)), []
+    elif isinstance(default, tuple):
+        meaning = f"a list of {len(default)} numbers"
+        fits = isinstance(value, list | tuple) and len(value) == len(default)
+        numbers = list(value) if fits else []
+        fits = fits and all(map(is_number, numbers))
+    else:
+        meaning = "an integer" if isinstance(default, int) else "a number"
+        fits = is_number(value) and (isinstance(value, int) or isinstance(default, float))
+        numbers = [value]
+    if fits and numbers:
+        meaning += ", finite" + (" and > 0" if key in POSITIVE else "")
+        fits = all(math.isfinite(v) and (v > 0 or key not in POSITIVE) for v in numbers)
+    if not fits:
+        raise CheckError(f"{where}: simulation.{key} must be {meaning}, got {value!r}")
 
 
 # The string-valued settings and their values, from the fields' Literal types.

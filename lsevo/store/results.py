@@ -29,6 +29,7 @@ import pandas as pd
 import pyarrow as pa
 from pandas.api import types
 
+from lsevo.runtime.checks import is_integer, is_names, is_number
 from lsevo.store import files
 
 MANIFEST = "manifest.json"
@@ -53,38 +54,23 @@ class ResultsError(ValueError):
     """Results that cannot be read or do not fit together; the message names the file."""
 
 
-def _names(value: Any) -> bool:
-    """A non-empty list of distinct strings."""
-    return (
-        isinstance(value, list)
-        and bool(value)
-        and all(isinstance(item, str) for item in value)
-        and len(set(value)) == len(value)
-    )
-
-
-def _integer(value: Any) -> bool:
-    """An int, not a bool."""
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
 def _count(value: Any) -> bool:
     """A positive integer."""
-    return _integer(value) and value > 0
+    return is_integer(value) and value > 0
 
 
 def _seconds(value: Any) -> bool:
     """A positive number."""
-    return (_integer(value) or isinstance(value, float)) and value > 0
+    return is_number(value) and value > 0
 
 
 EXPERIMENT: dict[str, tuple[Callable[[Any], bool], str]] = {  # key -> (check, meaning)
-    "learners": (_names, "a non-empty list of distinct names"),
-    "robots": (_names, "a non-empty list of distinct names"),
+    "learners": (is_names, "a non-empty list of distinct names"),
+    "robots": (is_names, "a non-empty list of distinct names"),
     "repetitions": (_count, "a positive integer"),
     "budget": (_count, "a positive integer"),
     "trial_seconds": (_seconds, "a positive number"),
-    "seed": (_integer, "an integer"),
+    "seed": (is_integer, "an integer"),
 }
 
 
