@@ -90,6 +90,21 @@ def test_a_simulation_setting_is_checked_like_the_file():
         config.simulation_changes('timestep = "x"')
 
 
+def test_the_config_holds_each_robots_body_and_the_plan_takes_them(tmp_path):
+    from lsevo.experiment import plan
+    from lsevo.robots import suite
+
+    path = tmp_path / "two.toml"
+    path.write_text(
+        EXPERIMENT.replace('robots = ["spider"]', 'robots = ["spider", "core{front: H}"]')
+    )
+    cfg = config.load(path)
+    assert cfg.bodies == tuple(suite.resolve(name)[1] for name in cfg.robots)
+    robots = plan.experiment(cfg).robots
+    assert [r.name for r in robots] == list(cfg.robots)
+    assert all(r.body is body for r, body in zip(robots, cfg.bodies, strict=True))
+
+
 def test_a_config_mistake_below_the_toml_layer_is_a_config_error(tmp_path):
     """The shared checks (lsevo.runtime.checks) raise CheckError; a config says ConfigError."""
     path = tmp_path / "bad.toml"

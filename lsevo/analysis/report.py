@@ -286,12 +286,12 @@ def gait_plots(analysis: Analysis, best: dict[str, Any], manifest: dict, out: Pa
     (`lsevo.analysis.render.gait_video`) for its first GAIT_SECONDS s, as figures/gait-K.gif."""
     from lsevo.analysis.render import RenderError, gait_video
     from lsevo.experiment.config import ConfigError, from_dict
-    from lsevo.robots import suite
 
     try:
-        shared = from_dict(manifest["config"], "manifest.json").shared
+        cfg = from_dict(manifest["config"], "manifest.json")
     except (ConfigError, KeyError) as e:
         return {"gait_1": Plot("The champions' gaits", note=f"not drawn: {e}")}
+    shared, bodies = cfg.shared, dict(zip(cfg.robots, cfg.bodies, strict=True))
     trial = analysis.experiment["trial_seconds"]
     seconds = min(GAIT_SECONDS, trial)
     shown = "its best trial" if seconds == trial else f"the first {seconds:g} s of its best trial"
@@ -305,7 +305,7 @@ def gait_plots(analysis: Analysis, best: dict[str, Any], manifest: dict, out: Pa
         path = f"{FIGURES}/gait-{rank}.gif"
         try:
             row = measures.best_evaluation(analysis.evaluations, *run)
-            body = suite.resolve(run[0])[1]
+            body = bodies[run[0]]
             gait_video(
                 body,
                 np.asarray(row.params),

@@ -37,6 +37,7 @@ one it most likely misspells), found before JAX or a simulator is imported where
 needs neither (keys, types, robots), so that a typo is reported at once. The checks are the
 shared ones (lsevo.runtime.checks), [simulation] is SimConfig's own (`SimConfig.from_dict`,
 which `lsevo.learn` calls too); `config_errors` raises their CheckError as a ConfigError.
+The robots are resolved to their bodies once, here: the config holds both.
 
 The sections [learners.*], [simulation], [controller] and the lane settings of [engine] are
 shared with the evolution config (lsevo.evolution.loop) and the RL one (experiments/rl.py):
@@ -53,7 +54,7 @@ from pathlib import Path
 from typing import Any, ParamSpec, TypeVar
 
 from lsevo.robots import suite
-from lsevo.robots.body import BodyError
+from lsevo.robots.body import BodyError, Module
 from lsevo.runtime import checks
 from lsevo.runtime.checks import CheckError, check_keys, misspelt
 from lsevo.sim.config import DEFAULT_RULE, RULES, Lanes, Rule, SimConfig
@@ -111,10 +112,12 @@ class Shared:
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """What to run: learners x robots x repetitions, each a run of `budget` trials."""
+    """What to run: learners x robots x repetitions, each a run of `budget` trials; the robots
+    by name (as written) and as the bodies they resolved to, once, when the file was read."""
 
     learners: tuple[str, ...]
     robots: tuple[str, ...]
+    bodies: tuple[Module, ...]  # robots[i]'s body
     repetitions: int
     budget: int
     shared: Shared
@@ -174,16 +177,20 @@ LANES = ("lane_growth", "max_waste", "threads", "cluster")  # the [engine] keys 
 _REQUIRED = ("learners", "robots", "repetitions", "budget", "trial_seconds")
 
 
-def _robots(where: str, value: Any) -> tuple[str, ...]:
+def _body(where: str, name: str) -> Module:
+    """The body a robot name stands for (lsevo.robots.suite.resolve); ConfigError naming it."""
+    try:
+        return suite.resolve(name)[1]
+    except BodyError as e:
+        raise ConfigError(f"{where}: {e.line()}") from e
+    except (LookupError, OSError, ValueError) as e:
+        raise ConfigError(f"{where}: {e.args[0] if e.args else e}") from e
+
+
+def _robots(where: str, value: Any) -> tuple[tuple[str, ...], tuple[Module, ...]]:
+    """The robots' names ("suite": the bundled suite's) and their bodies, resolved once."""
     names = tuple(suite.names()) if value == "suite" else checks.names(where, value)
-    for name in names:
-        try:
-            suite.resolve(name)
-        except BodyError as e:
-            raise ConfigError(f"{where}: {e.line()}") from e
-        except (LookupError, OSError, ValueError) as e:
-            raise ConfigError(f"{where}: {e.args[0] if e.args else e}") from e
-    return names
+    return names, tuple(_body(where, name) for name in names)
 
 
 def _learner_names(where: str, value: Any) -> tuple[str, ...]:
@@ -319,7 +326,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     missing = [k for k in _REQUIRED if k not in exp]
     if missing:
         raise ConfigError(f"{where}: [experiment] lacks {', '.join(missing)}")
-    robots = _robots(f"{where}: experiment.robots", exp["robots"])
+    robots, bodies = _robots(f"{where}: experiment.robots", exp["robots"])
     preset = exp.get("preset", "")
     if not isinstance(preset, str):
         raise ConfigError(f"{where}: experiment.preset must be a string, got {preset!r}")
@@ -334,6 +341,7 @@ def from_dict(data: dict[str, Any], where: str = "config") -> ExperimentConfig:
     return ExperimentConfig(
         learners=names,
         robots=robots,
+        bodies=bodies,
         repetitions=repetitions,
         budget=budget,
         shared=sections,

@@ -1,11 +1,11 @@
-"""The plan of a TOML experiment (lsevo.engine.plan.Plan): its runs of learners x robots x
-repetitions, each keyed by the seed and its identity alone."""
+"""The plan of a TOML experiment (lsevo.engine.plan.Plan), assembled from its parsed config (the
+bodies and SimConfig resolved when it was read): its runs of learners x robots x repetitions,
+each keyed by the seed and its identity alone."""
 
 from __future__ import annotations
 
 from lsevo.engine.plan import Plan, Robot, Run, RunId, run_key
 from lsevo.experiment.config import ExperimentConfig
-from lsevo.robots import suite
 from lsevo.sim import backend
 from lsevo.sim.config import Impl
 
@@ -22,7 +22,7 @@ def experiment(cfg: ExperimentConfig, impl: Impl | None = None) -> Plan:
         for rep in range(cfg.repetitions)
     ]
     return Plan(
-        robots=tuple(Robot(name, suite.resolve(name)[1]) for name in cfg.robots),
+        robots=tuple(Robot(name, body) for name, body in zip(cfg.robots, cfg.bodies, strict=True)),
         runs=tuple(
             Run(learner, r, rep, run_key(cfg.seed, RunId(learner, cfg.robots[r], rep)))
             for learner, r, rep in ids
