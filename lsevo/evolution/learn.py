@@ -32,7 +32,6 @@ import pandas as pd
 
 from lsevo import runtime
 from lsevo.engine import Engine, Plan, Robot, Run, typed_key
-from lsevo.experiment.config import sim_config
 from lsevo.experiment.track import OnTick, Ticks
 from lsevo.robots.body import Module, hinge_paths, validate
 from lsevo.robots.body import format as notation
@@ -54,7 +53,9 @@ class Learned:
     curve: np.ndarray  # (budget,) best fitness after each evaluation, NaN before a stable one
 
 
-def inherit(parent: Module, params: Any, child: Module, rule: cpg.Rule = "within2") -> np.ndarray:
+def inherit(
+    parent: Module, params: Any, child: Module, rule: cpg.Rule = cpg.DEFAULT_RULE
+) -> np.ndarray:
     """The child's parameter vector taken from the parent's by hinge identity; NaN where unknown.
 
     A hinge's weight is copied where both bodies have a hinge at the same path; a connection's
@@ -140,7 +141,7 @@ def learn(
     inherited: Sequence[Parent | None] | None = None,
     settings: Mapping[str, Any] | None = None,
     simulation: Mapping[str, Any] | SimConfig | None = None,
-    neighbours: cpg.Rule = "within2",
+    neighbours: cpg.Rule = cpg.DEFAULT_RULE,
     lane_growth: int = 2,
     max_waste: float = 2.0,
     layout: Layout | None = None,
@@ -150,7 +151,8 @@ def learn(
 
     `learner` is one of lsevo.learners.NAMES with `settings` overriding its config; `key` one
     PRNG key or one per body; `inherited[i]`, optional, body i's (parent body, parent params).
-    `simulation` overrides lsevo.sim.config.SimConfig, or is the SimConfig itself (an
+    `simulation` overrides lsevo.sim.config.SimConfig, checked as a TOML [simulation] table is
+    (`SimConfig.from_dict`: a CheckError of the same one line), or is the SimConfig itself (an
     evolutionary loop passes the one its config parsed); `lane_growth` and `max_waste` are the
     engine's (lsevo.sim.config.Lanes). `layout`: simulate all bodies in one padded batch
     grown from it (`lsevo.sim.union.grown`), so that calls whose batches share a layout and a
@@ -176,7 +178,11 @@ def learn(
     names = [notation(body) for body in bodies]
     # Body i is robot i (a body given twice is simulated twice, as a repetition of the first).
     repetitions = [names[:i].count(name) for i, name in enumerate(names)]
-    sim = simulation if isinstance(simulation, SimConfig) else sim_config(dict(simulation or {}))
+    sim = (
+        simulation
+        if isinstance(simulation, SimConfig)
+        else SimConfig.from_dict(simulation or {}, "lsevo.learn")
+    )
     plan = Plan(
         robots=tuple(Robot(name, body) for name, body in zip(names, bodies, strict=True)),
         runs=tuple(

@@ -42,11 +42,12 @@ import pandas as pd
 
 from lsevo.engine import Engine, PhaseClock
 from lsevo.experiment import plan
-from lsevo.experiment.config import ExperimentConfig, Shared, sim_config
+from lsevo.experiment.config import ExperimentConfig, Shared
 from lsevo.experiment.track import OnTick, Ticks, best_fitness
+from lsevo.runtime.checks import CheckError
 from lsevo.runtime.hosts import any_process, is_key, to_host
 from lsevo.sim import backend
-from lsevo.sim.config import SimConfig
+from lsevo.sim.config import Impl, SimConfig
 from lsevo.store import checkpoint, directory, results
 from lsevo.store.files import ExperimentError
 
@@ -135,10 +136,13 @@ def ran_with(manifest: dict, where: str) -> SimConfig:
     if then is None:
         raise ExperimentError(f"{where}: the manifest records no physics settings")
     fields = {f.name for f in dataclasses.fields(SimConfig)}
-    return sim_config({k: v for k, v in then.items() if k in fields})
+    try:
+        return SimConfig.from_dict({k: v for k, v in then.items() if k in fields}, where)
+    except CheckError as e:
+        raise ExperimentError(str(e)) from e
 
 
-def physics(cfg: Configured, impl: str | None = None) -> dict[str, Any]:
+def physics(cfg: Configured, impl: Impl | None = None) -> dict[str, Any]:
     """Every SimConfig field the config's trials run with, defaults included, the simulator
     resolved (or `impl`), as JSON data: a change of lsevo's defaults, or of the machine that
     "auto" picks a simulator for, must not slip into a resumed experiment."""

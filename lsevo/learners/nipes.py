@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from lsevo.learners import base, cmaes, novelty, restarts
+from lsevo.runtime import checks
 
 Array = jax.Array
 
@@ -35,7 +36,9 @@ class NIPESConfig(base.Config):
     popsize: int = 10  # initial population lambda_0
     sigma: float = 1.0  # initial step size, in [0, 1]^d units (the code's genome range)
     restart: bool = True  # restart with a doubled population on stagnation
-    restart_rule: str = "both"  # "both" (paper): population std AND best-of-window std stall;
+    restart_rule: restarts.RestartRule = (
+        "both"  # "both" (paper): population std AND best-of-window std stall;
+    )
     # "any" (authors' code): either of them, or every genome coordinate's std, stalls
     stagnation_threshold: float = 0.05  # on fitness * fitness_scale (the code saw m/s)
     stagnation_window: int = 5  # generations whose best fitness must stall
@@ -48,9 +51,9 @@ class NIPESConfig(base.Config):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        base.check_size(self.popsize, "popsize", 2)
-        base.check_size(self.stagnation_window, "stagnation_window", 2)
-        base.check_size(self.novelty_k, "novelty_k")
+        checks.integer("popsize", self.popsize, 2)
+        checks.integer("stagnation_window", self.stagnation_window, 2)
+        checks.integer("novelty_k", self.novelty_k)
         if self.restart_rule not in restarts.RULES:
             raise ValueError(
                 f"restart_rule must be one of {restarts.RULES}, got {self.restart_rule!r}"

@@ -28,7 +28,7 @@ from mujoco import rollout as mj_rollout
 from lsevo.robots.body import Module
 from lsevo.sim import backend, cpg
 from lsevo.sim.backend import mjx
-from lsevo.sim.config import SimConfig
+from lsevo.sim.config import SimConfig, runs_c
 from lsevo.sim.mjcf import mj_model
 
 
@@ -171,7 +171,7 @@ def make_trial(
     body: Module,
     cfg: SimConfig = SimConfig(),
     seconds: float = 60.0,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     threads: int | None = None,
 ) -> Callable[[jax.Array], jax.Array]:
     """A function params (B, d) in [0, 1] -> speeds (B,) in cm/s on cfg's simulator: jitted and
@@ -180,7 +180,7 @@ def make_trial(
     net = cpg.network(body, rule)
     periods = num_periods(seconds, cfg)
     model = mj_model(body, cfg)
-    if cfg.impl == "c":
+    if runs_c(cfg.impl):
         run = lambda p: speeds_c_many([(model, net, np.asarray(p))], cfg, periods, threads)[0]  # noqa: E731
     else:
         mx = backend.put_model(model, cfg.impl)
@@ -363,7 +363,7 @@ def rollout_c(
     params: np.ndarray,
     cfg: SimConfig,
     seconds: float = 60.0,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     threads: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Trials in MuJoCo's C simulator (float64), one thread per core, keeping every state.
@@ -416,7 +416,7 @@ def speeds_c(
     params: np.ndarray,
     cfg: SimConfig,
     seconds: float = 60.0,
-    rule: cpg.Rule = "within2",
+    rule: cpg.Rule = cpg.DEFAULT_RULE,
     threads: int | None = None,
 ) -> np.ndarray:
     """Speeds (cm/s, NaN if unstable) of trials in MuJoCo's C simulator (`speeds_c_many`)."""
