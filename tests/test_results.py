@@ -253,3 +253,25 @@ def test_rows_outside_the_manifest_are_refused(tmp_path, change, message):
     with pytest.raises(ResultsError, match=message) as error:
         results.load(tmp_path)
     assert str(part) in str(error.value)
+
+
+def test_rows_are_made_in_the_stores_schema(tmp_path):
+    runs = [("bo", "spider", 0), ("nipes", "gecko", 2)]
+    fitness = np.array([1.5, np.nan, np.inf], np.float32)
+    params = [np.array([0.25, 0.5], np.float32), np.array([1.0]), np.zeros(0)]
+    frame = results.rows(runs, [1, 0, 1], [5, 0, 6], fitness, params)
+    assert frame["learner"].tolist() == ["nipes", "bo", "nipes"]
+    assert frame["robot"].tolist() == ["gecko", "spider", "gecko"]
+    assert frame["repetition"].tolist() == [2, 0, 2]
+    assert frame["evaluation"].tolist() == [5, 0, 6]
+    assert frame["fitness"].dtype == np.float64 and frame["fitness"].iloc[0] == 1.5
+    assert frame["unstable"].tolist() == [False, True, True]
+    assert [p.dtype for p in frame["params"]] == [np.float64] * 3
+    assert frame["params"].iloc[0].tolist() == [0.25, 0.5]
+    assert list(frame.columns) == list(results.COLUMNS)
+    results.write_evaluations(tmp_path, frame, "part")  # the store's own check passes them
+
+
+def test_rows_need_one_entry_of_each_column_per_row():
+    with pytest.raises(ValueError, match="one run, evaluation, fitness and params each"):
+        results.rows([("bo", "spider", 0)], [0, 0], [0, 1], [1.0], [np.zeros(1)] * 2)

@@ -22,10 +22,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from lsevo.store.results import RUN  # the columns that name a run
+from lsevo.store.results import COLUMNS, RUN  # the store's row schema; the columns of a run
 
 PAPER_BUDGET = 300
-REQUIRED = (*RUN, "evaluation", "fitness", "unstable")
+REQUIRED = tuple(name for name in COLUMNS if name != "params")  # what the measures read
 BAND = 1.96  # half-width of the 95 % band, in standard errors
 
 

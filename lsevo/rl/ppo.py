@@ -35,6 +35,7 @@ import pandas as pd
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from lsevo.rl.envs import RobotEnv  # before brax: MJX, which brax imports, is then imported quietly
+from lsevo.store import results
 
 # isort: split
 from brax.envs.base import Env, State, Wrapper
@@ -221,14 +222,5 @@ def train(env: RobotEnv, cfg: PPOConfig, episodes: int, key: jax.Array) -> Run:
 def evaluations(run: Run, robot: str, repetition: int) -> pd.DataFrame:
     """The run's rows for the results store: one per episode, ``params`` empty."""
     count = len(run.speeds)
-    return pd.DataFrame(
-        {
-            "learner": LEARNER,
-            "robot": robot,
-            "repetition": repetition,
-            "evaluation": np.arange(count),
-            "fitness": run.speeds,
-            "unstable": np.isnan(run.speeds),
-            "params": [np.zeros(0)] * count,
-        }
-    )
+    runs = [(LEARNER, robot, repetition)]
+    return results.rows(runs, np.zeros(count), np.arange(count), run.speeds, [np.zeros(0)] * count)

@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import copy
 import json
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 from pandas.api import types
@@ -187,6 +188,38 @@ def _check_columns(frame: pd.DataFrame) -> None:
 
 
 RUN = ["learner", "robot", "repetition"]  # the columns that name a run
+
+
+def rows(
+    runs: Sequence[tuple[str, str, int]],
+    run: Any,
+    evaluation: Any,
+    fitness: Any,
+    params: Sequence[Any],
+) -> pd.DataFrame:
+    """Evaluation rows in the schema of `COLUMNS`, the one place where rows are made: row i is
+    evaluation `evaluation[i]` of run `runs[run[i]]` (learner, robot, repetition) with speed
+    `fitness[i]` (cm/s, NaN or inf for an unstable trial) and parameter vector `params[i]`.
+    Fitness and parameters are stored as float64, whatever dtype they were computed in."""
+    run = np.asarray(run, np.int64)
+    fitness = np.asarray(fitness, np.float64)
+    if not run.shape == fitness.shape == np.shape(evaluation) == (len(params),):
+        raise ValueError(
+            f"rows need one run, evaluation, fitness and params each: got {run.shape}, "
+            f"{np.shape(evaluation)}, {fitness.shape} and {len(params)}"
+        )
+    named = [runs[i] for i in run.tolist()]
+    return pd.DataFrame(
+        {
+            "learner": [learner for learner, _, _ in named],
+            "robot": [robot for _, robot, _ in named],
+            "repetition": np.array([repetition for _, _, repetition in named], np.int64),
+            "evaluation": np.asarray(evaluation, np.int64),
+            "fitness": fitness,
+            "unstable": ~np.isfinite(fitness),
+            "params": [np.asarray(p, np.float64) for p in params],
+        }
+    )
 
 
 def best_rows(frame: pd.DataFrame) -> pd.Index:
