@@ -56,7 +56,8 @@ def test_engine_ticks_give_the_speeds_of_speeds_c(tmp_path):
     assert len(engine.simulator.batches) == 1  # one batch of every robot: nothing is padded
     states, rows = engine.init(), []
     for tick in range(2):
-        states, frame, lanes = engine.tick(states, tick)
+        states, evaluations, lanes = engine.tick(states, tick)
+        frame = engine.rows(evaluations)
         assert sum(lanes) == len(frame)  # MuJoCo C runs the real requests alone
         rows.append(frame)
     for robot in ("spider", "gecko"):
@@ -66,7 +67,8 @@ def test_engine_ticks_give_the_speeds_of_speeds_c(tmp_path):
         # rows of a tick padded to the widest robot; the robot's own parameters come first
         d = cpg.network(suite.load(robot)).num_params
         expected = speeds_c(suite.load(robot), params[:, :d].astype(np.float32), C, 0.5)
-        np.testing.assert_array_equal(fitness, expected.astype(np.float32))  # learners: f32
+        # stored as MuJoCo C computed them (float64), not as the float32 learners are told
+        np.testing.assert_array_equal(fitness, expected)
 
 
 def test_simulating_a_batch_equals_each_robots_own_trial():
@@ -239,5 +241,5 @@ def test_the_engine_takes_legacy_keys_as_typed_ones(tmp_path):
     for keys in (legacy, typed):
         keyed = tuple(dataclasses.replace(r, key=k) for r, k in zip(runs, keys, strict=True))
         engine = Engine(dataclasses.replace(plan.experiment(cfg), runs=keyed))
-        frames.append(engine.tick(engine.init(), 0)[1])
+        frames.append(engine.rows(engine.tick(engine.init(), 0)[1]))
     np.testing.assert_array_equal(frames[0].fitness, frames[1].fitness)

@@ -62,7 +62,7 @@ def test_an_experiment_on_a_cluster_equals_one_on_this_machine(tmp_path, client)
     assert spread.simulator.client is not None and alone.simulator.client is None
     frames = []
     for engine in (alone, spread):
-        states, frame, _ = engine.tick(engine.init(), 0)
+        frame = engine.rows(engine.tick(engine.init(), 0)[1])
         frames.append(frame.assign(params=frame.params.map(tuple)))
     pd.testing.assert_frame_equal(frames[0], frames[1])
     spread.simulator.client.close()

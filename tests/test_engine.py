@@ -129,7 +129,7 @@ def test_profiled_run_times_every_phase_and_changes_no_result(tiny, uninterrupte
     done = runner.run(config.load(tiny), tmp_path / "profiled", False, profile=True)
     pd.testing.assert_frame_equal(_evaluations(tmp_path / "profiled"), _evaluations(uninterrupted))
     for t in done.tick_log:
-        assert list(t.phases) == ["ask", "lanes", "simulate", "tell", "rows", "store"]
+        assert list(t.phases) == ["ask", "lanes", "simulate", "tell", "evaluations", "store"]
         assert all(s >= 0 for s in t.phases.values())
         assert sum(t.phases.values()) <= t.seconds
     assert runner.run(config.load(tiny), tmp_path / "plain", False).tick_log[0].phases is None

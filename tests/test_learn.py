@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 import lsevo
+from lsevo.engine import Evaluations
 from lsevo.evolution import genome
-from lsevo.evolution.learn import body_keys, inherit
+from lsevo.evolution.learn import History, body_keys, inherit
 from lsevo.robots.body import Module, hinge_paths, parse
 from lsevo.sim import backend, cpg, union
 from lsevo.sim.config import SimConfig
@@ -168,3 +169,32 @@ def test_learning_on_mjx_simulates_as_mujoco_c_does(mjx_simulation):
     assert learned.curve[0] == pytest.approx(c, rel=0.05)
     assert learned.curve.shape == (12,) and np.all(np.diff(learned.curve) >= 0)
     assert learned.best_fitness == learned.curve[-1] > learned.curve[0]
+
+
+def test_a_runs_result_is_its_first_best_evaluation():
+    """History against hand-computed results: the curve is the best-so-far of the stable
+    trials, the best point the first evaluation that reached it; ticks may come in any order."""
+    history = History([2, 1], budget=4)
+    first = Evaluations(
+        run=np.array([0, 0, 1, 1]),
+        index=np.array([2, 3, 0, 1]),
+        fitness=np.array([3.0, 3.0, np.nan, np.nan]),
+        params=[np.array([0.3, 0.3]), np.array([0.4, 0.4]), np.array([0.9]), np.array([0.8])],
+    )
+    second = Evaluations(
+        run=np.array([0, 0, 1, 1]),
+        index=np.array([0, 1, 2, 3]),
+        fitness=np.array([np.nan, 1.0, np.inf, np.nan]),
+        params=[np.array([0.1, 0.1]), np.array([0.2, 0.2]), np.array([0.7]), np.array([0.6])],
+    )
+    history.add(first)
+    history.add(second)
+    learned = history.learned(0, SMALL)
+    np.testing.assert_array_equal(learned.curve, [np.nan, 1.0, 3.0, 3.0])
+    assert learned.best_fitness == 3.0 and learned.best_params.tolist() == [0.3, 0.3]
+    unstable = history.learned(1, OTHER)  # no stable trial: no best fitness, no curve
+    assert np.isnan(unstable.best_fitness) and np.isnan(unstable.curve).all()
+    partial = History([2], budget=4)
+    partial.add(Evaluations(np.array([0]), np.array([1]), np.array([1.0]), [np.zeros(2)]))
+    with pytest.raises(RuntimeError, match="3 of its evaluations never ran"):
+        partial.learned(0, SMALL)

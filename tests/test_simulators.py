@@ -77,7 +77,8 @@ def test_the_engine_runs_whichever_simulator_the_registry_names(tmp_path, monkey
     path.write_text(TOML)
     engine = Engine(plan.experiment(config.load(path)))
     assert isinstance(engine.simulator, Fake)
-    states, frame, lanes = engine.tick(engine.init(), 0)
+    _, evaluations, lanes = engine.tick(engine.init(), 0)
+    frame = engine.rows(evaluations)
     requests = frame.groupby("robot").size()  # every run's first batch of random points
     robots = ["spider", "gecko", "snake"]
     assert lanes == tuple(requests[r] + 3 for r in robots)
@@ -86,5 +87,5 @@ def test_the_engine_runs_whichever_simulator_the_registry_names(tmp_path, monkey
     assert engine.simulator.simulated == simulated
     batch = frame.robot.map(robots.index)
     first = np.array([p[0] for p in frame.params])
-    expected = (100.0 * batch + first).astype(np.float32)  # the learners' dtype
+    expected = 100.0 * batch + first  # stored in the simulator's dtype (float64 here)
     np.testing.assert_array_equal(frame.fitness.to_numpy(), expected)

@@ -145,7 +145,8 @@ def test_the_engine_runs_on_warp(tmp_path, pair):
     engine = Engine(plan.experiment(config.load(path)))
     assert isinstance(engine.simulator, simulators.SIMULATORS["warp"])
     (batch,) = engine.simulator.batches
-    states, frame, lanes = engine.tick(engine.init(), 0)
+    _, evaluations, lanes = engine.tick(engine.init(), 0)
+    frame = engine.rows(evaluations)
     assert lanes == (8,) and len(frame) == 8
     slots = np.array([batch.robots.index(r) for r in frame.robot])
     params = np.zeros((8, batch.max_params), np.float32)

@@ -5,7 +5,17 @@ loop) and above the simulators and learners it drives: `plan.py` the typed plan 
 keys, `engine.py` the batched tick.
 """
 
-from lsevo.engine.engine import Engine, PhaseClock
+from lsevo.engine.engine import Engine, Evaluations, PhaseClock
 from lsevo.engine.plan import Plan, Robot, Run, RunId, run_key, typed_key
 
-__all__ = ["Engine", "PhaseClock", "Plan", "Robot", "Run", "RunId", "run_key", "typed_key"]
+__all__ = [
+    "Engine",
+    "Evaluations",
+    "PhaseClock",
+    "Plan",
+    "Robot",
+    "Run",
+    "RunId",
+    "run_key",
+    "typed_key",
+]

@@ -13,8 +13,10 @@ the simulator): each group's learner states are stacked and vmapped. One tick:
 3. `tell`: the speeds are scattered back and every run tells its learner (one jitted call
    per lane count).
 
-The host only loops over ticks, stores the evaluations, checkpoints the learner states and
-shows progress. Run states live on a 1-D device mesh ("runs" axis, lsevo.runtime.hosts) when
+A tick gives back its evaluations as host arrays (`Evaluations`: run, index in the run, speed
+in the dtype the simulator produced, parameters); its caller stores them (`Engine.rows`, the
+results store's rows) or reads them (lsevo.learn). The host only loops over ticks, stores,
+checkpoints the learner states and shows progress. Run states live on a 1-D device mesh ("runs" axis, lsevo.runtime.hosts) when
 several devices are visible; results do not depend on the number of devices. Under
 `jax.distributed` (one process per host) the mesh spans every host's devices and every
 process runs the same ticks; host copies (`to_host`) gather the shards of all processes.
@@ -26,7 +28,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -38,6 +40,7 @@ from lsevo.engine.plan import Plan, RunId, typed_key
 from lsevo.learners import Strategy
 from lsevo.runtime.hosts import Devices, put, to_host
 from lsevo.sim import simulators
+from lsevo.store import results
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,18 @@ class Group:
     runs: tuple[int, ...]  # indices into Engine.runs
     robot_slots: np.ndarray  # (runs,) each run's robot index inside the batch
     strategy: Strategy
+
+
+class Evaluations(NamedTuple):
+    """One tick's evaluations on the host, group by group, each group's rows in the order its
+    runs asked for them: entry i is evaluation index[i] of run run[i] (an index into
+    Engine.runs), with speed fitness[i] (cm/s, NaN if unstable; in the dtype the simulator
+    produced) and parameter vector params[i] (its run's dimension)."""
+
+    run: np.ndarray  # (n,) int64
+    index: np.ndarray  # (n,) int64, from 0 in each run
+    fitness: np.ndarray  # (n,)
+    params: list[np.ndarray]
 
 
 def _where_asked(asked: jax.Array, told: Any, state: Any) -> Any:
@@ -100,6 +115,7 @@ class Engine:
         self.periods = plan.periods
         self.runs: list[RunId] = [plan.run_id(run) for run in plan.runs]
         dims = [batches[b].nets[slot].num_params for b, slot in where]
+        self.dims = [dims[run.robot] for run in plan.runs]  # each run's parameter count
         keys: dict[tuple[str, int, int], list[int]] = {}
         for i, run in enumerate(plan.runs):
             keys.setdefault((run.learner, dims[run.robot], where[run.robot][0]), []).append(i)
@@ -198,8 +214,8 @@ class Engine:
         return out
 
     def _told(self, states, xs, masks, orders, speeds):
-        """Every group's fitness rows from the lanes' speeds (lane i of batch s ran row
-        orders[s][i]), and the told states."""
+        """The told states: every group's fitness rows from the lanes' speeds (lane i of
+        batch s ran row orders[s][i]), in the learners' dtype, told to its learner."""
         fitness: list[Any] = [None] * len(self.groups)
         for s, members in enumerate(self.groups_of):
             rows = jnp.full(sum(masks[k].size for k in members), jnp.nan)
@@ -210,7 +226,7 @@ class Engine:
                 size = masks[k].size
                 fitness[k] = rows[start : start + size].reshape(masks[k].shape)
                 start += size
-        return self.tell(states, xs, masks, fitness), fitness
+        return self.tell(states, xs, masks, fitness)
 
     def tell(self, states: list[Any], xs, masks, fitness) -> list[Any]:
         """Every run that asked tells its learner the fitness of its rows."""
@@ -220,9 +236,9 @@ class Engine:
         ]
 
     def tick(self, states: list[Any], tick: int, timer: dict[str, float] | None = None):
-        """One ask / simulate / tell round: (states, rows of this tick as a DataFrame, the
-        trials each batch's simulator ran: on MJX its lanes, on MuJoCo C the requests). With a
-        `timer`, adds the wall seconds of each phase (ask, lanes, simulate, tell, rows) into
+        """One ask / simulate / tell round: (states, the tick's `Evaluations`, the trials each
+        batch's simulator ran: on MJX its lanes, on MuJoCo C the requests). With a `timer`,
+        adds the wall seconds of each phase (ask, lanes, simulate, tell, evaluations) into
         it."""
         clock = PhaseClock(timer)
         used = to_host([s.progress.used for s in states])
@@ -243,38 +259,43 @@ class Engine:
         ]
         clock("simulate", speeds)
         orders = [None if r is None else r[2] for r in requests]
-        states, fitness = self.devices.call(
-            self._scatter_tell, asked_states, xs, masks, orders, speeds
-        )
-        clock("tell", (states, fitness))
-        rows = self._rows(used, *to_host((xs, masks, fitness)))
-        clock("rows")
+        states = self.devices.call(self._scatter_tell, asked_states, xs, masks, orders, speeds)
+        clock("tell", states)
+        evaluations = self._evaluations(used, *to_host((xs, masks, speeds)), counts)
+        clock("evaluations")
         ran = tuple(self.simulator.ran(c, n) for c, n in zip(counts, lanes, strict=True))
-        return states, rows, ran
+        return states, evaluations, ran
 
-    def _rows(self, used, xs, masks, fitness) -> pd.DataFrame:
-        frames = []
-        for g, u, x, m, f in zip(self.groups, used, xs, masks, fitness, strict=True):
+    def _evaluations(self, used, xs, masks, speeds, counts) -> Evaluations:
+        """The tick's evaluations from host copies of the asked rows and the lanes' speeds.
+        A batch's lanes hold its real requests first, in the order of its groups' rows
+        (`_lanes`), so its first counts[s] speeds are those rows' fitness, unscattered and
+        in the simulator's dtype."""
+        fitness: list[np.ndarray] = [np.zeros(0)] * len(self.groups)
+        for s, members in enumerate(self.groups_of):
+            real = np.asarray(speeds[s])[: counts[s]] if counts[s] else np.zeros(0)
+            ends = np.cumsum([int(np.sum(masks[k])) for k in members])
+            for k, part in zip(members, np.split(real, ends[:-1]), strict=True):
+                fitness[k] = part
+        run, index, params = [], [], []
+        for g, u, x, m in zip(self.groups, used, xs, masks, strict=True):
             m = np.asarray(m)
             r, c = np.nonzero(m)
-            if not len(r):
-                continue
-            index = u[:, None] + np.cumsum(m, axis=1) - 1
-            fit = np.asarray(f, np.float64)[r, c]
-            frames.append(
-                pd.DataFrame(
-                    {
-                        "learner": g.learner,
-                        "robot": [self.runs[g.runs[i]].robot for i in r],
-                        "repetition": [self.runs[g.runs[i]].repetition for i in r],
-                        "evaluation": index[r, c].astype(np.int64),
-                        "fitness": fit,
-                        "unstable": ~np.isfinite(fit),
-                        "params": list(np.asarray(x, np.float64)[r, c]),
-                    }
-                )
-            )
-        return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+            run.append(np.asarray(g.runs, np.int64)[r])
+            index.append((u[:, None] + np.cumsum(m, axis=1) - 1)[r, c].astype(np.int64))
+            params += list(np.asarray(x)[r, c])
+        return Evaluations(
+            run=np.concatenate(run),
+            index=np.concatenate(index),
+            fitness=np.concatenate(fitness),
+            params=params,
+        )
+
+    def rows(self, evaluations: Evaluations) -> pd.DataFrame:
+        """The evaluations as rows of the results store (`lsevo.store.results.rows`)."""
+        return results.rows(
+            self.runs, evaluations.run, evaluations.index, evaluations.fitness, evaluations.params
+        )
 
     def evaluations(self, states: list[Any]) -> int:
         """Evaluations told so far, over all runs."""

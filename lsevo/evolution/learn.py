@@ -28,10 +28,9 @@ from typing import Any
 
 import jax
 import numpy as np
-import pandas as pd
 
 from lsevo import runtime
-from lsevo.engine import Engine, Plan, Robot, Run, typed_key
+from lsevo.engine import Engine, Evaluations, Plan, Robot, Run, typed_key
 from lsevo.experiment.config import sim_config
 from lsevo.experiment.track import OnTick, Ticks
 from lsevo.robots.body import Module, hinge_paths, validate
@@ -113,21 +112,38 @@ def _start(
     return np.where(known, point, fill)
 
 
-def _result(body: Module, rows: pd.DataFrame, budget: int) -> Learned:
-    """A body's Learned from its evaluation rows."""
-    rows = rows.sort_values("evaluation")
-    fitness = rows["fitness"].to_numpy(np.float64)
-    if len(fitness) != budget:
-        raise RuntimeError(f"{notation(body)}: {len(fitness)} evaluations, expected {budget}")
-    stable = np.where(np.isfinite(fitness), fitness, -np.inf)
-    curve = np.maximum.accumulate(stable)
-    best = int(np.argmax(stable))
-    return Learned(
-        body=body,
-        best_params=np.asarray(rows["params"].iloc[best], np.float64),
-        best_fitness=float(curve[-1]) if np.isfinite(curve[-1]) else float("nan"),
-        curve=np.where(np.isfinite(curve), curve, np.nan),
-    )
+class History:
+    """Every run's evaluations in the order of its trials, gathered from the engine's ticks:
+    fitness (runs, budget), NaN where a trial was unstable or not yet run, and parameters."""
+
+    def __init__(self, dims: Sequence[int], budget: int):
+        self.fitness = np.full((len(dims), budget), np.nan)
+        self.params = [np.zeros((budget, d)) for d in dims]
+        self.told = np.zeros((len(dims), budget), bool)
+
+    def add(self, evaluations: Evaluations) -> None:
+        """Record one tick's evaluations."""
+        self.fitness[evaluations.run, evaluations.index] = evaluations.fitness
+        self.told[evaluations.run, evaluations.index] = True
+        for run, index, params in zip(
+            evaluations.run, evaluations.index, evaluations.params, strict=True
+        ):
+            self.params[run][index] = params
+
+    def learned(self, run: int, body: Module) -> Learned:
+        """Run `run`'s Learned: its best is the first evaluation that reached its highest
+        stable fitness."""
+        if not self.told[run].all():
+            missing = int((~self.told[run]).sum())
+            raise RuntimeError(f"{notation(body)}: {missing} of its evaluations never ran")
+        stable = np.where(np.isfinite(self.fitness[run]), self.fitness[run], -np.inf)
+        curve = np.maximum.accumulate(stable)
+        return Learned(
+            body=body,
+            best_params=self.params[run][int(np.argmax(stable))],
+            best_fitness=float(curve[-1]) if np.isfinite(curve[-1]) else float("nan"),
+            curve=np.where(np.isfinite(curve), curve, np.nan),
+        )
 
 
 def learn(
@@ -198,20 +214,16 @@ def learn(
         for k, parent, body in zip(keys, parents, bodies, strict=True)
     ]
     states = engine.init(starts)  # engine.runs[i] is body i's run
-    frames = []
+    history = History(engine.dims, budget)
     ticks = Ticks(len(bodies) * budget, len(bodies), trial_seconds)
     for tick in range(engine.max_ticks):
         if engine.finished(states) == len(bodies):
             break
         started = time.perf_counter()
-        states, rows, _ = engine.tick(states, tick)
-        frames.append(rows)
+        states, evaluations, _ = engine.tick(states, tick)
+        history.add(evaluations)
         if on_tick is not None:
             seconds = time.perf_counter() - started
+            rows = engine.rows(evaluations)
             on_tick(ticks.report(tick, rows, engine.finished(states), seconds))
-    frame = pd.concat(frames, ignore_index=True)
-    by_run = dict(tuple(frame.groupby(["robot", "repetition"])))
-    return [
-        _result(body, by_run[(name, rep)], budget)
-        for name, rep, body in zip(names, repetitions, bodies, strict=True)
-    ]
+    return [history.learned(i, body) for i, body in enumerate(bodies)]

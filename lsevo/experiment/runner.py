@@ -331,8 +331,9 @@ def _run(
     try:
         while finished < len(engine.runs) and tick < engine.max_ticks:
             started, phases = time.perf_counter(), {} if profile else None
-            states, rows, lanes = engine.tick(states, tick, phases)
+            states, evaluations, lanes = engine.tick(states, tick, phases)
             clock = PhaseClock(phases)
+            rows = engine.rows(evaluations)
             if len(rows):
                 name = f"tick-{tick:06d}.parquet"
                 if first:
