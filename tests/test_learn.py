@@ -1,5 +1,8 @@
 """lsevo.learn: a mixed batch learns as each body alone; inheritance by hinge identity."""
 
+import contextlib
+from collections.abc import Iterator
+
 import jax
 import numpy as np
 import pytest
@@ -11,8 +14,7 @@ from lsevo.evolution.learn import History, body_keys, inherit
 from lsevo.robots.body import Module, hinge_paths, parse
 from lsevo.sim import backend, cpg, union
 from lsevo.sim.config import SimConfig
-from lsevo.sim.simulators.mjx import MjxJax
-from lsevo.sim.trial import num_periods, speeds_c
+from lsevo.sim.trial import speeds_c
 
 SMALL = parse("core{front: H}")
 OTHER = parse("core{front: H[B], left: H(90)}")
@@ -130,40 +132,52 @@ def test_a_mixed_batch_learns_as_each_body_alone():
     assert seeded.curve[0] == pytest.approx(alone[1].best_fitness, rel=1e-5)
 
 
-@pytest.fixture(scope="module")
-def mjx_simulation():
-    """The engine's compiled MJX simulation that `lsevo.learn(..., simulation=MJX, **QUICK)`
-    runs its trials in (one per resolved SimConfig and trial length)."""
-    cfg = backend.resolved(SimConfig(**MJX))  # as lsevo.learn resolves its simulation
-    return MjxJax.simulation(cfg, num_periods(QUICK["trial_seconds"], cfg))
+TRACED = "/jax/core/compile/jaxpr_trace_duration"  # jax.monitoring's event of one trace
 
 
-def test_calls_that_share_a_layout_share_one_compiled_simulation(mjx_simulation):
+@contextlib.contextmanager
+def traces(name: str) -> Iterator[list[int]]:
+    """Counts, in its one entry, the traces (a trace, then a compilation, for each new shape)
+    of jitted functions called `name` inside the block, from JAX's public monitoring events."""
+    count = [0]
+
+    def listen(event: str, seconds: float, **info) -> None:
+        count[0] += event == TRACED and info.get("fun_name") == name
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        yield count
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+
+
+def test_calls_that_share_a_layout_share_one_compiled_simulation():
     """Two learning calls on MJX on one layout with other bodies that fit it: the first compiles
     the simulation once, the second not at all, and a body learns in the second as it did in
     the first (its padded model is the same)."""
     fits = parse("core{back: H(90)[B]}")  # other faces and rotation, same structure as OTHER's
     layout = union.grown(None, [OTHER, SMALL])
     key = jax.random.key(3)
-    before = mjx_simulation._cache_size()
-    first = lsevo.learn([SMALL, OTHER], key=key, layout=layout, simulation=MJX, **QUICK)
-    assert mjx_simulation._cache_size() == before + 1
-    second = lsevo.learn([fits, SMALL], key=key, layout=layout, simulation=MJX, **QUICK)
-    assert mjx_simulation._cache_size() == before + 1
+    with traces("lanes") as compiled:  # the MJX simulation (MjxJax.simulation)
+        first = lsevo.learn([SMALL, OTHER], key=key, layout=layout, simulation=MJX, **QUICK)
+    assert compiled == [1]
+    with traces("lanes") as compiled:
+        second = lsevo.learn([fits, SMALL], key=key, layout=layout, simulation=MJX, **QUICK)
+    assert compiled == [0]
     np.testing.assert_array_equal(second[1].best_params, first[0].best_params)
     np.testing.assert_allclose(second[1].curve, first[0].curve, rtol=1e-6)
     assert np.isfinite(second[0].curve).all() and second[0].body == fits
 
 
-def test_learning_on_mjx_simulates_as_mujoco_c_does(mjx_simulation):
+def test_learning_on_mjx_simulates_as_mujoco_c_does():
     """lsevo.learn on MJX-JAX: its trials run in the engine's MJX simulation, and the first
     one, the inherited controller, is as fast as MuJoCo C makes it with the same physics."""
     params = np.random.default_rng(4).uniform(size=cpg.network(OTHER).num_params)
-    before = mjx_simulation._cache_size()
-    (learned,) = lsevo.learn(
-        [OTHER], key=jax.random.key(5), inherited=[(OTHER, params)], simulation=MJX, **QUICK
-    )
-    assert mjx_simulation._cache_size() == before + 1
+    with traces("lanes") as compiled:
+        (learned,) = lsevo.learn(
+            [OTHER], key=jax.random.key(5), inherited=[(OTHER, params)], simulation=MJX, **QUICK
+        )
+    assert compiled == [1]  # its trials ran in the MJX simulation
     same_physics = backend.resolved(SimConfig(**MJX)).replace(impl="c")
     c = speeds_c(OTHER, params[None], same_physics, QUICK["trial_seconds"])[0]
     assert learned.curve[0] == pytest.approx(c, rel=0.05)
