@@ -127,7 +127,7 @@ class Engine:
                 s,
                 tuple(members),
                 np.array([where[plan.runs[i].robot][1] for i in members], np.int32),
-                learners.make(learner, d, plan.budget, **plan.settings.get(learner, {})),
+                learners.build(learner, plan.learners[learner], d, plan.budget),
             )
             for (learner, d, s), members in keys.items()
         ]

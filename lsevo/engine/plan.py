@@ -3,7 +3,7 @@
 A `Plan` is built once by whoever calls the engine (`lsevo.experiment.plan.experiment` for a
 TOML experiment, `lsevo.learn` for a batch of bodies) from configuration parsed once: the runs
 with their PRNG keys, the resolved SimConfig, the trial length in control periods, the
-learners' settings, the CPG's neighbour rule and the engine's lane settings. The engine reads
+learners' checked configs, the CPG's neighbour rule and the engine's lane settings. The engine reads
 nothing else.
 
 A run's key is a function of the experiment seed and the run's identity alone (`run_key`), so
@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
+from lsevo.learners.base import Config
 from lsevo.robots.body import Module
 from lsevo.runtime.hosts import is_key
 from lsevo.sim.config import DEFAULT_RULE, Lanes, Rule, SimConfig
@@ -87,7 +88,7 @@ class Plan:
     periods: int  # control periods of a trial
     trial_seconds: float
     budget: int  # trials per run
-    settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # per learner
+    learners: Mapping[str, Config] = field(default_factory=dict)  # by name (learners.configure)
     neighbours: Rule = DEFAULT_RULE  # the CPG's neighbour rule
     lanes: Lanes = Lanes()
     layout: Layout | None = None  # one padded batch of every robot grown from it, or grouped

@@ -29,7 +29,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from lsevo import runtime
+from lsevo import learners, runtime
 from lsevo.engine import Engine, Evaluations, Plan, Robot, Run, typed_key
 from lsevo.experiment.track import OnTick, Ticks
 from lsevo.robots.body import Module, hinge_paths, validate
@@ -209,7 +209,7 @@ def learn(
         periods=num_periods(trial_seconds, sim),
         trial_seconds=trial_seconds,
         budget=budget,
-        settings={learner: dict(settings or {})},
+        learners={learner: learners.configure(learner, budget, **dict(settings or {}))},
         neighbours=neighbours,
         lanes=Lanes(lane_growth, max_waste),
         layout=layout,

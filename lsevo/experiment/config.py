@@ -51,13 +51,16 @@ import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ParamSpec, TypeVar
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 from lsevo.robots import suite
 from lsevo.robots.body import BodyError, Module
 from lsevo.runtime import checks
 from lsevo.runtime.checks import CheckError, check_keys, misspelt
 from lsevo.sim.config import DEFAULT_RULE, RULES, Lanes, Rule, SimConfig
+
+if TYPE_CHECKING:  # the learners import JAX, which reading a config does not need
+    from lsevo.learners.base import Config
 
 
 class ConfigError(CheckError):
@@ -94,6 +97,7 @@ class Shared:
     sim: SimConfig
     simulation: dict[str, Any] = field(default_factory=dict)  # the [simulation] table as written
     settings: dict[str, dict[str, Any]] = field(default_factory=dict)  # [learners.<name>]
+    learners: dict[str, Config] = field(default_factory=dict)  # checked (learners.configure)
     neighbours: Rule = DEFAULT_RULE
     lanes: Lanes = Lanes()
 
@@ -292,9 +296,10 @@ def shared(
         periods = num_periods(trial_seconds, sim)
     except ValueError as e:
         raise ConfigError(f"{where}: {e}") from e
+    configs = {}
     for name in names:
         try:
-            learners.make(name, 2, budget, **settings.get(name, {}))
+            configs[name] = learners.configure(name, budget, **settings.get(name, {}))
         except (ValueError, TypeError) as e:
             raise ConfigError(f"{where}: [learners.{name}] / budget: {e}") from e
     return Shared(
@@ -305,6 +310,7 @@ def shared(
         settings,
         controller.get("neighbours", DEFAULT_RULE),
         lanes,
+        configs,
     )
 
 

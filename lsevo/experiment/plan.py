@@ -31,7 +31,7 @@ def experiment(cfg: ExperimentConfig, impl: Impl | None = None) -> Plan:
         periods=shared.periods,
         trial_seconds=shared.trial_seconds,
         budget=cfg.budget,
-        settings=shared.settings,
+        learners=shared.learners,
         neighbours=shared.neighbours,
         lanes=shared.lanes,
     )

@@ -21,7 +21,7 @@ from lsevo.learners import base, bo, evosax, nipes, random_search, revde
 from lsevo.learners.base import Progress, Strategy
 from lsevo.runtime import checks
 
-__all__ = ["NAMES", "Progress", "Strategy", "make", "register", "run"]
+__all__ = ["NAMES", "Progress", "Strategy", "build", "configure", "make", "register", "run"]
 
 Build = Callable[[Any, int, int], Strategy]  # build(config, num_dims, budget) -> Strategy
 
@@ -67,8 +67,41 @@ register("random", random_search.RandomConfig, random_search.make)
 register("evosax", evosax.EvosaxConfig, evosax.make)  # needs the evosax extra
 
 
+def configure(name: str, budget: int = 300, **overrides: Any) -> base.Config:
+    """The learner ``name``'s settings, checked once for a run of ``budget`` evaluations: what
+    can be checked before the parameter count is known (an experiment's config does it when it
+    is read; `build` then makes the learner for each parameter count).
+
+    Args:
+        name: one of ``NAMES``.
+        budget: evaluations in all, an int >= the learner's initial design.
+        **overrides: fields of the learner's config dataclass (defaults: the paper's table).
+
+    Returns:
+        The learner's config.
+
+    Raises:
+        ValueError: for an unknown name or setting, or a budget below the initial design.
+    """
+    if name not in _LEARNERS:
+        raise ValueError(f"unknown learner {name!r}; valid names: {list(NAMES)}")
+    config = base.configure(_LEARNERS[name][0], overrides, name)
+    config.check(checks.integer("budget", budget))
+    return config
+
+
+def build(name: str, config: base.Config, num_dims: int, budget: int) -> Strategy:
+    """The learner ``name`` with the settings ``config`` (`configure`'s) for ``num_dims``
+    parameters and ``budget`` evaluations; TypeError for a config of another learner."""
+    config_cls, make_strategy = _LEARNERS[name]
+    if not isinstance(config, config_cls):
+        raise TypeError(f"learner {name!r} takes a {config_cls.__name__}, got {config!r}")
+    return make_strategy(config, checks.integer("num_dims", num_dims), budget)
+
+
 def make(name: str, num_dims: int, budget: int = 300, **overrides: Any) -> Strategy:
-    """The learner ``name`` for ``num_dims`` parameters and ``budget`` evaluations.
+    """The learner ``name`` for ``num_dims`` parameters and ``budget`` evaluations
+    (`configure`, then `build`).
 
     Args:
         name: one of ``NAMES``.
@@ -83,12 +116,7 @@ def make(name: str, num_dims: int, budget: int = 300, **overrides: Any) -> Strat
         ValueError: for an unknown name or setting, num_dims < 1, or a budget below the
             learner's initial design.
     """
-    if name not in _LEARNERS:
-        raise ValueError(f"unknown learner {name!r}; valid names: {list(NAMES)}")
-    config_cls, build = _LEARNERS[name]
-    num_dims = checks.integer("num_dims", num_dims)
-    budget = checks.integer("budget", budget)
-    return build(base.configure(config_cls, overrides, name), num_dims, budget)
+    return build(name, configure(name, budget, **overrides), num_dims, budget)
 
 
 def run(

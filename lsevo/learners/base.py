@@ -46,6 +46,12 @@ class Config:
         if self.dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {DTYPES}, got {self.dtype!r}")
 
+    def check(self, budget: int) -> None:
+        """ValueError for a budget these settings cannot spend (one below the initial design),
+        or settings only the learner's own library can judge: what can be checked before the
+        parameter count is known (`lsevo.learners.configure`). None here; learners with such
+        checks override it, and their `make` calls it."""
+
 
 class Progress(NamedTuple):
     """Bookkeeping in every learner state: budget use, pending rows, bad values, best so far."""

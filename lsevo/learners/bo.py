@@ -53,6 +53,10 @@ class BOConfig(base.Config):
         if min(self.variance, self.length_scale, self.noise, self.fitness_scale) <= 0:
             raise ValueError("variance, length_scale, noise and fitness_scale must be > 0")
 
+    def check(self, budget: int) -> None:
+        """ValueError for a budget below the initial design."""
+        base.check_budget(budget, self.init_samples, "Latin-hypercube samples")
+
 
 class Params(NamedTuple):
     """BO's float hyperparameters (see ``lsevo.learners.base``): floats or traced arrays."""
@@ -261,7 +265,7 @@ def make(config: BOConfig, num_dims: int, budget: int) -> base.Strategy:
     Returns:
         The strategy; its ``params`` are ``default_params(config)``.
     """
-    base.check_budget(budget, config.init_samples, "Latin-hypercube samples")
+    config.check(budget)
     dtype = jnp.dtype(config.dtype)
     batch = config.init_samples
     steps = kronecker_steps(num_dims)

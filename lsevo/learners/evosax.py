@@ -44,6 +44,11 @@ class EvosaxConfig(base.Config):
         if self.std_init is not None and not self.std_init > 0:
             raise ValueError(f"std_init must be > 0, got {self.std_init!r}")
 
+    def check(self, budget: int) -> None:
+        """ValueError where evosax is missing, the algorithm unknown or `std_init` not one of
+        its settings (judged on a one-dimensional instance)."""
+        _algorithm(self, 1)
+
 
 class EvosaxState(NamedTuple):
     """The adapter's state around evosax's own."""
@@ -82,6 +87,23 @@ def finite_loss(cleaned: Array) -> Array:
     return jnp.where(finite, loss, stand_in)
 
 
+def _algorithm(config: EvosaxConfig, num_dims: int) -> tuple[Any, Any]:
+    """(evosax's algorithm object for d = num_dims, its default params with `std_init` set);
+    ValueError where evosax is missing, the algorithm unknown or `std_init` not its own."""
+    known = algorithms()
+    if config.algorithm not in known:
+        raise ValueError(f"unknown evosax algorithm {config.algorithm!r}; valid: {sorted(known)}")
+    dtype = jnp.dtype(config.dtype)
+    solution = jnp.zeros((num_dims,), dtype)
+    es = known[config.algorithm](population_size=config.population_size, solution=solution)
+    defaults = es.default_params
+    if config.std_init is not None:
+        if not hasattr(defaults, "std_init"):
+            raise ValueError(f"evosax's {config.algorithm} has no std_init to set")
+        defaults = defaults.replace(std_init=jnp.asarray(config.std_init, dtype))
+    return es, defaults
+
+
 def make(config: EvosaxConfig, num_dims: int, budget: int) -> base.Strategy:
     """The evosax algorithm ``config.algorithm`` as a strategy over [0, 1]^d.
 
@@ -97,19 +119,12 @@ def make(config: EvosaxConfig, num_dims: int, budget: int) -> base.Strategy:
         ValueError: evosax is missing, the algorithm is unknown, or ``std_init`` is set for an
             algorithm that has none.
     """
-    known = algorithms()
     from evosax.algorithms.population_based.base import PopulationBasedAlgorithm
 
-    if config.algorithm not in known:
-        raise ValueError(f"unknown evosax algorithm {config.algorithm!r}; valid: {sorted(known)}")
+    config.check(budget)
     dtype = jnp.dtype(config.dtype)
     size = config.population_size
-    es = known[config.algorithm](population_size=size, solution=jnp.zeros((num_dims,), dtype))
-    defaults = es.default_params
-    if config.std_init is not None:
-        if not hasattr(defaults, "std_init"):
-            raise ValueError(f"evosax's {config.algorithm} has no std_init to set")
-        defaults = defaults.replace(std_init=jnp.asarray(config.std_init, dtype))
+    es, defaults = _algorithm(config, num_dims)
     population_based = isinstance(es, PopulationBasedAlgorithm)
 
     def init(key: Array, x0: Array | None = None, params: Any = defaults) -> EvosaxState:

@@ -63,6 +63,10 @@ class NIPESConfig(base.Config):
         if not (0 <= self.novelty_ratio <= 1 and 0 <= self.archive_probability <= 1):
             raise ValueError("novelty_ratio and archive_probability must be in [0, 1]")
 
+    def check(self, budget: int) -> None:
+        """ValueError for a budget below the initial design."""
+        base.check_budget(budget, self.popsize, "individuals of the first population")
+
 
 class Params(NamedTuple):
     """NIPES's float hyperparameters (see ``lsevo.learners.base``): its pieces' and the blend's."""
@@ -128,7 +132,7 @@ def make(config: NIPESConfig, num_dims: int, budget: int) -> base.Strategy:
     Returns:
         The strategy; its ``params`` are ``default_params(config)``.
     """
-    base.check_budget(budget, config.popsize, "individuals of the first population")
+    config.check(budget)
     dtype = jnp.dtype(config.dtype)
     batch = restarts.max_population(config.popsize, budget, config.restart)
     with_novelty = config.novelty_ratio > 0

@@ -52,6 +52,10 @@ class RevDEConfig(base.Config):
         if not (0 < self.F <= 2 and 0 <= self.CR <= 1):
             raise ValueError("F must be in (0, 2] and CR in [0, 1]")
 
+    def check(self, budget: int) -> None:
+        """ValueError for a budget below the initial design."""
+        base.check_budget(budget, self.init_size, "random points of the first generation")
+
 
 class Params(NamedTuple):
     """RevDE's float hyperparameters (see ``lsevo.learners.base``): floats or traced arrays."""
@@ -177,7 +181,7 @@ def make(config: RevDEConfig, num_dims: int, budget: int) -> base.Strategy:
     Returns:
         The strategy; its ``params`` are ``default_params(config)``.
     """
-    base.check_budget(budget, config.init_size, "random points of the first generation")
+    config.check(budget)
     dtype = jnp.dtype(config.dtype)
     mu = config.num_parents
     batch = max(config.init_size, 3 * mu)
