@@ -136,3 +136,11 @@ def test_one_module_tells_the_simulators_apart_by_name():
         if re.search(r"impl ==", path.read_text())
     }
     assert comparing == {"lsevo/sim/config.py"}
+
+
+def test_the_tests_mirror_the_package():
+    """tests/ has one folder per subpackage of lsevo/ (and experiments/ for its scripts)."""
+    tests = Path(__file__).parent
+    folders = {p.name for p in tests.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
+    subpackages = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()}
+    assert folders == subpackages | {"experiments"}

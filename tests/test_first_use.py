@@ -11,8 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_evolve import FakeLearn, config
-from test_results import evaluations
 
 from lsevo.analysis import measures, plots, render
 from lsevo.analysis.landscape import robot_traits
@@ -22,6 +20,8 @@ from lsevo.experiment.config import ConfigError, from_dict
 from lsevo.robots import suite
 from lsevo.robots.traits import traits
 from lsevo.sim import cpg
+from tests.evolution.test_evolve import FakeLearn, config
+from tests.store.test_results import evaluations
 
 ROOT = Path(__file__).parent.parent
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}

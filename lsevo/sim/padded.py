@@ -275,7 +275,7 @@ class PaddedBatch:
 def _reset_data(first: mjx.Model, qpos0: np.ndarray) -> mjx.Data:
     """The robots' reset states, stacked, from the first robot's model and every robot's qpos0
     (robots, nq). Of a model's numeric (per-robot) fields mjx.make_data reads qpos0 alone
-    (mujoco-mjx 3.17; tests/test_padded.py compares it with make_data vmapped over the robots),
+    (mujoco-mjx 3.17; tests/sim/test_padded.py compares it with make_data vmapped over the robots),
     so one robot's is broadcast on the host. Vmapping make_data instead checks the geom pairs in
     Python, seconds for a large union, and compiles an XLA op per new field shape."""
     one = jax.tree.map(np.asarray, mjx.make_data(first, device=jax.local_devices()[0]))
