@@ -303,14 +303,14 @@ def shared(
         except (ValueError, TypeError) as e:
             raise ConfigError(f"{where}: [learners.{name}] / budget: {e}") from e
     return Shared(
-        trial_seconds,
-        periods,
-        sim,
-        simulation,
-        settings,
-        controller.get("neighbours", DEFAULT_RULE),
-        lanes,
-        configs,
+        trial_seconds=trial_seconds,
+        periods=periods,
+        sim=sim,
+        simulation=simulation,
+        settings=settings,
+        learners=configs,
+        neighbours=controller.get("neighbours", DEFAULT_RULE),
+        lanes=lanes,
     )
 
 
