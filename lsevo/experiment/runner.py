@@ -150,11 +150,12 @@ def physics(cfg: Configured, impl: Impl | None = None) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(sim)))
 
 
-def manifest(cfg: Configured) -> dict[str, Any]:
-    """A results directory's manifest: the config and where and with what it ran."""
+def manifest(cfg: Configured, config: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A results directory's manifest: the config (`config`, its `to_dict()` where made
+    already) and where and with what it ran."""
     return {
         "format_version": results.FORMAT_VERSION,
-        "config": cfg.to_dict(),
+        "config": cfg.to_dict() if config is None else config,
         "physics": physics(cfg),
         "versions": _versions(),
         "python": platform.python_version(),
@@ -165,13 +166,18 @@ def manifest(cfg: Configured) -> dict[str, Any]:
 
 
 def open_directory(
-    cfg: Configured, out: Path, write: Callable[[Path, dict], Any] = results.write_manifest
+    cfg: Configured,
+    out: Path,
+    write: Callable[[Path, dict], Any] = results.write_manifest,
+    config: dict[str, Any] | None = None,
 ) -> str:
     """Create DIR with its manifest (by `write`), or check that an existing DIR holds `cfg`
     (lsevo.store.directory.open_manifest) and was made with the physics it gives now; returns
-    the simulator (impl) to run on: where cfg says "auto", the one DIR started with. Call it
-    holding the directory's lock."""
-    stored = directory.open_manifest(out, cfg.to_dict(), lambda: manifest(cfg), write)
+    the simulator (impl) to run on: where cfg says "auto", the one DIR started with. `config`
+    is `cfg.to_dict()` where the caller made it already. Call it holding the directory's
+    lock."""
+    config = cfg.to_dict() if config is None else config
+    stored = directory.open_manifest(out, config, lambda: manifest(cfg, config), write)
     then = stored["physics"]  # None: unknown (format 0)
     asked = cfg.shared.sim.impl
     now = physics(cfg, then["impl"] if then is not None and asked == "auto" else None)
@@ -281,9 +287,10 @@ def _run(
     """`run` once the directory is this process's to write (or, on other processes, to read)."""
     first = jax.process_index() == 0
     show_progress &= first
-    impl = open_directory(cfg, out) if first else None
+    config = cfg.to_dict()  # once: the manifest's, the check against DIR's, the resume's
+    impl = open_directory(cfg, out, config=config) if first else None
     engine = Engine(plan.experiment(cfg, impl))
-    section = results.experiment({"config": cfg.to_dict()})
+    section = results.experiment({"config": config})
     tick, states, parts = _restore(out, engine.init(), tidy=first, section=section)
     states = engine.place(states)
     done = engine.evaluations(states)
