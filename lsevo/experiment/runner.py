@@ -150,13 +150,15 @@ def physics(cfg: Configured, impl: Impl | None = None) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(sim)))
 
 
-def manifest(cfg: Configured, config: dict[str, Any] | None = None) -> dict[str, Any]:
-    """A results directory's manifest: the config (`config`, its `to_dict()` where made
-    already) and where and with what it ran."""
+def manifest(
+    cfg: Configured, config: dict[str, Any] | None = None, ran: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """A results directory's manifest: the config and where and with what it ran (`config`
+    and `ran`: its `to_dict()` and `physics` where the caller made them already)."""
     return {
         "format_version": results.FORMAT_VERSION,
         "config": cfg.to_dict() if config is None else config,
-        "physics": physics(cfg),
+        "physics": physics(cfg) if ran is None else ran,
         "versions": _versions(),
         "python": platform.python_version(),
         "device": [str(d) for d in jax.devices()],
@@ -177,10 +179,11 @@ def open_directory(
     is `cfg.to_dict()` where the caller made it already. Call it holding the directory's
     lock."""
     config = cfg.to_dict() if config is None else config
-    stored = directory.open_manifest(out, config, lambda: manifest(cfg, config), write)
+    fresh = physics(cfg)  # what this lsevo and machine give: a new directory's
+    stored = directory.open_manifest(out, config, lambda: manifest(cfg, config, fresh), write)
     then = stored["physics"]  # None: unknown (format 0)
-    asked = cfg.shared.sim.impl
-    now = physics(cfg, then["impl"] if then is not None and asked == "auto" else None)
+    kept = then is not None and cfg.shared.sim.impl == "auto" and then["impl"] != fresh["impl"]
+    now = physics(cfg, then["impl"]) if kept else fresh
     if then is not None and then != now:
         changed = ", ".join(
             f"{k} {then.get(k)!r} -> {now.get(k)!r}"
