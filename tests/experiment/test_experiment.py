@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from lsevo import cli
+from lsevo.engine import Engine, Evaluations
 from lsevo.experiment import config
 from lsevo.experiment import runner as experiment
 from lsevo.store import checkpoint, directory, files, results
@@ -60,23 +61,19 @@ class FakeEngine:
             for _ in range(self.interrupts):
                 signal.raise_signal(signal.SIGINT)
         done = np.asarray(states[0])
-        rows = []
-        for i, run in enumerate(self.runs):
+        run, index = [], []
+        for i in range(len(self.runs)):
             for evaluation in range(done[i], min(done[i] + PER_TICK, self.plan.budget)):
-                rows.append(
-                    {
-                        "learner": run.learner,
-                        "robot": run.robot,
-                        "repetition": run.repetition,
-                        "evaluation": int(evaluation),
-                        "fitness": float(i + evaluation / 10),
-                        "unstable": False,
-                        "params": [float(evaluation), float(i)],
-                    }
-                )
+                run.append(i)
+                index.append(evaluation)
+        run, index = np.array(run, np.int64), np.array(index, np.int64)
+        fitness = run + index / 10
+        params = [np.array([e, i], np.float64) for i, e in zip(run, index, strict=True)]
         self.ticks_run += 1
         step = np.minimum(done + PER_TICK, self.plan.budget)
-        return [step], pd.DataFrame(rows), (len(rows),)
+        return [step], Evaluations(run, index, fitness, params), (len(run),)
+
+    rows = Engine.rows
 
 
 @pytest.fixture
