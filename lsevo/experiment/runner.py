@@ -182,7 +182,8 @@ def open_directory(
     fresh = physics(cfg)  # what this lsevo and machine give: a new directory's
     stored = directory.open_manifest(out, config, lambda: manifest(cfg, config, fresh), write)
     then = stored["physics"]  # None: unknown (format 0)
-    kept = then is not None and cfg.shared.sim.impl == "auto" and then["impl"] != fresh["impl"]
+    asked = cfg.shared.sim.impl
+    kept = then is not None and asked == "auto" and then["impl"] != fresh["impl"]
     now = physics(cfg, then["impl"]) if kept else fresh
     if then is not None and then != now:
         changed = ", ".join(
