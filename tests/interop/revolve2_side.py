@@ -1,4 +1,4 @@
-"""The revolve2 half of tests/interop/test_interop_revolve2.py, run by a Python that has revolve2.
+"""The revolve2 half of tests/interop/test_revolve2.py, run by a Python that has revolve2.
 
 revolve2 1.2.4 needs numpy < 2 and JAX numpy >= 2, so the test runs this script in revolve2's
 environment (lsevo's repository on PYTHONPATH: it imports only lsevo.robots and

@@ -1,7 +1,7 @@
 """Learners: API, bad input, budget accounting, NaN handling, determinism and the building blocks.
 
 The heavy statistical checks (pycma, Mann-Whitney against random search) are in
-test_learners_checks.py.
+test_statistical_checks.py.
 """
 
 import functools

@@ -3,7 +3,7 @@
 The settings are read from experiments/paper.toml and experiments/paper-code.toml themselves.
 libcmaes, the authors' CMA-ES, takes sigma as given under its pwq box transform (no cap, no
 rescaling; docs/learners.md, "NIPES's initial step under bounds"), so sigma stays 1 over the
-unit box here. The benchmarks and their mappings are those of test_learners_checks.py.
+unit box here. The benchmarks and their mappings are those of test_statistical_checks.py.
 
 Where a preset's NIPES cannot beat random search, the test asserts that it does not (p >= 0.01)
 and prints the measured p: docs/learners.md explains why from the algorithm. A change that made
@@ -20,7 +20,7 @@ import pytest
 import scipy.stats
 
 from lsevo import learners
-from tests.learners.test_learners_checks import BENCHMARKS
+from tests.learners.test_statistical_checks import BENCHMARKS
 
 PRESETS = ("paper", "paper-code")
 SEEDS = jax.random.split(jax.random.key(28), 20)

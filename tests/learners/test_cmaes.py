@@ -12,7 +12,7 @@ import pytest
 from jax import lax
 
 from lsevo.learners import cmaes
-from tests.learners.test_learners_checks import (
+from tests.learners.test_statistical_checks import (
     CMA_BUDGET,
     CMA_DIMS,
     CMA_GAP,
@@ -161,7 +161,7 @@ def test_init_and_sample_follow_eqs_38_to_40():
 
 
 # --- convergence against pycma ---------------------------------------------------------------
-# The setting of test_learners_checks.py (10-D, starts CMA_X0, sigma0 0.05 in x, population 10,
+# The setting of test_statistical_checks.py (10-D, starts CMA_X0, sigma0 0.05 in x, population 10,
 # f(4 x - 2) to a gap of 1e-8), here with CMA-ES alone: no bound transform at all.
 
 
