@@ -1,5 +1,5 @@
-"""Process-wide setup that every entry point calls once (`setup`): XLA:CPU workarounds (for
-MJX, and against a wedged Eigen pool) and JAX's persistent compilation cache.
+"""Process-wide setup that every entry point calls once (`setup`): XLA:CPU workarounds for MJX
+and JAX's persistent compilation cache.
 
 Nothing here runs on import: the command line, `lsevo.learn`, the experiment scripts and the
 tests call `setup` (or `install_workarounds` alone, for a library call) before they build a
@@ -13,11 +13,9 @@ from pathlib import Path
 
 
 def install_workarounds() -> None:
-    """The XLA:CPU fixes (idempotent): single-threaded Eigen (`eigen`, which must come before
-    JAX's first use of a device) and the two MJX needs, `tree_barrier` and `cpu_linalg`."""
-    from lsevo.runtime import cpu_linalg, eigen, tree_barrier
+    """The two XLA:CPU fixes MJX needs (idempotent): `tree_barrier` and `cpu_linalg`."""
+    from lsevo.runtime import cpu_linalg, tree_barrier
 
-    eigen.install()  # importing JAX creates no client: the flag still takes effect here
     tree_barrier.install()
     cpu_linalg.install()
 
