@@ -59,8 +59,8 @@ class Group:
 class Evaluations(NamedTuple):
     """One tick's evaluations on the host, group by group, each group's rows in the order its
     runs asked for them: entry i is evaluation index[i] of run run[i] (an index into
-    Engine.runs), with speed fitness[i] (cm/s, NaN if unstable; in the dtype the simulator
-    produced) and parameter vector params[i] (its run's dimension)."""
+    Engine.runs), with speed fitness[i] (cm/s, NaN if unstable; as the simulator produced it,
+    not rounded to the learners' dtype) and parameter vector params[i] (its run's dimension)."""
 
     run: np.ndarray  # (n,) int64
     index: np.ndarray  # (n,) int64, from 0 in each run

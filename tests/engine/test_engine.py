@@ -29,7 +29,7 @@ budget = 120
 trial_seconds = 0.25
 seed = 3
 [simulation]
-impl = "jax"  # the MJX engine: lanes, sharding, jax.distributed (MuJoCo C: test_c_engine.py)
+impl = "jax"  # the MJX engine: lanes, sharding, jax.distributed (MuJoCo C: sim/test_mujoco_c.py)
 """
 
 

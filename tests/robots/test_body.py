@@ -26,7 +26,7 @@ from lsevo.robots.body import (
 )
 
 # The 22 bodies (the paper's suite, ant and park) as revolve2-standards 1.2.4 builds them,
-# copied by hand (test_interop_revolve2.py checks the suite against revolve2 itself):
+# copied by hand (tests/interop/test_revolve2.py checks the suite against revolve2 itself):
 # name -> (notation, modules, hinges, bricks).
 ROBOTS = {
     "babya": (
