@@ -6,9 +6,9 @@ included, points at stderr, so that libraries' banners and log lines go there: `
 progress and errors go to stderr. Exit statuses (`EXIT`): 0 done; 2 a mistake in the command
 or its inputs (an unknown robot, a malformed body, a bad parameter file or config, a results
 directory another run is writing), refused before anything is written; 3 a storage fault (a
-read-only file system, a full disk), what was already written kept consistent; 130 stopped
-by Ctrl-C, rerun the same command to resume; 141 stdout closed by its reader (`| head`). Each
-error is one line on stderr, no traceback.
+read-only file system, a full disk), what was already written kept consistent; 75 a run that
+stalled (`lsevo run --stall-timeout`), 130 stopped by Ctrl-C: rerun the same command to resume;
+141 stdout closed by its reader (`| head`). Each error is one line on stderr, no traceback.
 """
 
 from __future__ import annotations
@@ -31,10 +31,12 @@ from lsevo import runtime
 from lsevo.robots import body as bodies
 from lsevo.robots import suite
 from lsevo.robots.traits import traits
+from lsevo.runtime.stall import EXIT_STALLED
 from lsevo.runtime.version import version
 from lsevo.sim.config import DEFAULT_RULE, RULES, Rule
 
 EXIT_USAGE, EXIT_STORAGE, EXIT_INTERRUPTED, EXIT_PIPE = 2, 3, 130, 141
+STALL_TIMEOUT_S = 600.0  # `lsevo run --stall-timeout`: a tick always uses CPU time within this
 TRACKS = {"csv": "track.csv"}  # `lsevo run --track`: the tracker's file in the results directory
 RESUMABLE = ("lsevo run", "lsevo evolve")  # commands whose work a rerun resumes
 KEPT = "; what was written is kept, rerun to resume"
@@ -43,6 +45,8 @@ EXIT = {
     EXIT_USAGE: "a mistake in the command or its inputs, or a results directory in use; "
     "nothing written",
     EXIT_STORAGE: "a storage fault (read-only, full disk); what was written is kept consistent",
+    EXIT_STALLED: "stalled: no CPU time used for --stall-timeout seconds (a tick that never "
+    "ends); rerun the same command to resume",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C); rerun the same command to resume",
     EXIT_PIPE: "stdout was closed before all of it was written (a reader such as `head` that "
     "stops early), as a shell reports a program SIGPIPE stopped",
@@ -105,6 +109,15 @@ def seconds(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"{text!r} must be a positive, finite number of seconds")
     return value
+
+
+def seconds_or_off(text: str) -> float:
+    """An argparse type: a positive, finite number of seconds, or 0 for none."""
+    try:
+        off = float(text) == 0
+    except ValueError:
+        off = False
+    return 0.0 if off else seconds(text)
 
 
 def at_least(minimum: int) -> Callable[[str], int]:
@@ -343,7 +356,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     tracker = track.CsvTracker(Path(args.out) / TRACKS[args.track]) if args.track else None
     try:
-        done = runner.run(cfg, args.out, show_progress=not args.quiet, on_tick=tracker)
+        done = runner.run(
+            cfg,
+            args.out,
+            show_progress=not args.quiet,
+            on_tick=tracker,
+            stall_s=args.stall_timeout or None,
+        )
     except runner.ExperimentError as e:
         raise UsageError(str(e)) from e
     finally:
@@ -625,6 +644,15 @@ def parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--repetitions", type=int, metavar="N", help="in place of the config's repetitions"
+    )
+    run.add_argument(
+        "--stall-timeout",
+        type=seconds_or_off,
+        default=STALL_TIMEOUT_S,
+        metavar="S",
+        help="where the trials run on this machine's CPU, stop (exit status "
+        f"{EXIT_STALLED}, resumable) once the process has used no CPU time for S seconds, a "
+        f"tick that never ends (default {STALL_TIMEOUT_S:.0f}; 0: wait for ever)",
     )
     dist = run.add_argument_group("several hosts (docs/scaling.md)")
     dist.add_argument(

@@ -24,13 +24,15 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import faulthandler
 import json
+import os
 import platform
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -44,6 +46,7 @@ from lsevo.engine import Engine, PhaseClock
 from lsevo.experiment import plan
 from lsevo.experiment.config import ExperimentConfig, Shared
 from lsevo.experiment.track import OnTick, Ticks, best_fitness
+from lsevo.runtime import stall
 from lsevo.runtime.checks import CheckError
 from lsevo.runtime.hosts import any_process, is_key, to_host
 from lsevo.sim import backend
@@ -243,6 +246,19 @@ class _Stop:
         print("\nstopping after this tick (Ctrl-C again to abort)", file=sys.stderr)
 
 
+@contextlib.contextmanager
+def _interruptible(stop: _Stop, tty: bool) -> Iterator[None]:
+    """Ctrl-C sets `stop` while the block runs (then the handler before is back, and on a
+    terminal the progress line is ended)."""
+    previous = signal.signal(signal.SIGINT, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if tty:
+            print(file=sys.stderr)
+
+
 def _progress(
     engine: Engine, done_evals: int, finished: int, rate: float, sim_rate: float, util: float
 ) -> str:
@@ -265,28 +281,58 @@ def _stored_best(out: Path, parts: dict[str, int]) -> float:
     return best
 
 
+def _halt(out: Path, where: Callable[[], tuple[int, int]]) -> Callable[[float], None]:
+    """What a stalled run does (lsevo.runtime.stall), given `where` (the tick in flight, the
+    last checkpointed one): print every thread's Python stack (for a report) and then one line
+    that says what happened, and end the process with `EXIT_STALLED`. Nothing is lost but the
+    tick in flight: the directory is consistent at every instant, so a rerun resumes."""
+
+    def halt(idle: float) -> None:
+        tick, saved = where()
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        resume = f"from the checkpoint of tick {saved}" if saved >= 0 else "from tick 0"
+        print(
+            f"\n{out}: tick {tick} stalled: the process used no CPU time for {idle:.0f} s (a "
+            f"computation that never ends, docs/performance.md); stopped with exit status "
+            f"{stall.EXIT_STALLED}: rerun the same command to resume {resume}",
+            file=sys.stderr,
+            flush=True,
+        )
+        os._exit(stall.EXIT_STALLED)
+
+    return halt
+
+
 def run(
     cfg: ExperimentConfig,
     out: str | Path,
     show_progress: bool = True,
     profile: bool = False,
     on_tick: OnTick | None = None,
+    stall_s: float | None = None,
 ) -> Summary:
     """Start or resume the experiment `cfg` in `out`; `profile` times every tick's phases
     (waiting for each, so the run is a little slower) into its TickStat; `on_tick`, called
     after every tick once its evaluations are stored (by the first process only), gets a
-    lsevo.experiment.track.TickReport.
+    lsevo.experiment.track.TickReport. `stall_s`: where the trials run on this process's CPU
+    cores, end the process (exit status `lsevo.runtime.stall.EXIT_STALLED`) once it has used no
+    CPU time for that many seconds, a tick that never ends (None: wait for ever).
 
     Under jax.distributed every process calls this with the same arguments (`out` on a shared
     file system); the first process locks and writes the directory, all of them compute.
     """
     out = Path(out)
     with directory.locked(out) if jax.process_index() == 0 else contextlib.nullcontext():
-        return _run(cfg, out, show_progress, profile, on_tick)
+        return _run(cfg, out, show_progress, profile, on_tick, stall_s)
 
 
 def _run(
-    cfg: ExperimentConfig, out: Path, show_progress: bool, profile: bool, on_tick: OnTick | None
+    cfg: ExperimentConfig,
+    out: Path,
+    show_progress: bool,
+    profile: bool,
+    on_tick: OnTick | None,
+    stall_s: float | None,
 ) -> Summary:
     """`run` once the directory is this process's to write (or, on other processes, to read)."""
     first = jax.process_index() == 0
@@ -304,17 +350,18 @@ def _run(
         best = _stored_best(out, parts)
         ticks = Ticks(total, len(engine.runs), engine.plan.trial_seconds, done, best)
     stop = _Stop()
-    previous = signal.signal(signal.SIGINT, stop)
-    t0, evals, lanes_used, saved, log = time.perf_counter(), 0, 0, tick - 1, []
-    finished = engine.finished(states)  # every process computes it: a collective
-    if show_progress and finished < len(engine.runs):
-        print(
-            f"{out}: tick {tick}: compiling the batched rollouts and running the first tick "
-            "(a minute or more on a CPU; a new batch shape compiles again later)",
-            file=sys.stderr,
-            flush=True,
-        )
-    try:
+    watched = stall_s if engine.simulator.on_host_cpu else None
+    tty = show_progress and sys.stderr.isatty()
+    with _interruptible(stop, tty), stall.watch(watched, _halt(out, lambda: (tick, saved))):
+        t0, evals, lanes_used, saved, log = time.perf_counter(), 0, 0, tick - 1, []
+        finished = engine.finished(states)  # every process computes it: a collective
+        if show_progress and finished < len(engine.runs):
+            print(
+                f"{out}: tick {tick}: compiling the batched rollouts and running the first tick "
+                "(a minute or more on a CPU; a new batch shape compiles again later)",
+                file=sys.stderr,
+                flush=True,
+            )
         while finished < len(engine.runs) and tick < engine.max_ticks:
             started, phases = time.perf_counter(), {} if profile else None
             states, evaluations, lanes = engine.tick(states, tick, phases)
@@ -359,10 +406,6 @@ def _run(
                 break
         if saved < tick - 1:
             _save_state(out, tick - 1, states, parts)
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        if show_progress and sys.stderr.isatty():
-            print(file=sys.stderr)
     return Summary(
         ticks=tick,
         finished_runs=finished,

@@ -285,6 +285,7 @@ def test_max_waste_decides_the_padded_batches():
     union = Engine(dataclasses.replace(grouped, lanes=config.Lanes(max_waste=float("inf"))))
     assert [s.robots for s in alone.simulator.batches] == [("spider",), ("gecko",), ("snake",)]
     assert [s.robots for s in union.simulator.batches] == [("spider", "gecko", "snake")]
+    assert union.simulator.on_host_cpu  # MJX on the CPU: its trials use this process's cores
 
 
 def test_unreadable_config_is_a_clear_error(tmp_path):

@@ -9,6 +9,8 @@ import shutil
 import signal
 import subprocess
 import sys
+import textwrap
+import types
 
 import numpy as np
 import pandas as pd
@@ -37,6 +39,7 @@ class FakeEngine:
 
     interrupt_at: int | None = None  # tick at which to deliver SIGINT (twice: `interrupts`)
     interrupts = 1
+    simulator = types.SimpleNamespace(on_host_cpu=True)  # watched for stalls
 
     def __init__(self, plan):
         self.plan = plan
@@ -207,6 +210,43 @@ def test_a_second_ctrl_c_stops_at_once_in_one_line(fake, toml, whole, tmp_path, 
     )
     fake.interrupt_at = None
     assert cli.main(["run", str(toml), "--out", str(out), "--quiet"]) == 0
+    pd.testing.assert_frame_equal(_rows(out), _rows(whole))
+
+
+WEDGED = textwrap.dedent(
+    """
+    import sys, threading
+    from lsevo import cli
+    from lsevo.experiment import runner
+    from tests.experiment.test_experiment import FakeEngine
+
+    class Wedged(FakeEngine):
+        def tick(self, states, tick, phases=None):
+            if tick == 2:  # a computation that never ends, every thread asleep
+                threading.Event().wait()
+            return super().tick(states, tick, phases)
+
+    runner.Engine = Wedged
+    sys.exit(cli.main(sys.argv[1:]))
+    """
+)
+
+
+def test_a_stalled_tick_exits_75_in_one_line_and_resumes_to_the_same_rows(
+    fake, toml, whole, tmp_path, capsys
+):
+    out = tmp_path / "stalled"
+    command = ["run", str(toml), "--out", str(out), "--quiet", "--stall-timeout", "1"]
+    wedged = subprocess.run(
+        [sys.executable, "-c", WEDGED, *command], capture_output=True, text=True, timeout=120
+    )
+    assert wedged.returncode == cli.EXIT_STALLED == 75
+    last = wedged.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"{out}: tick 2 stalled: the process used no CPU time for ")
+    assert last.endswith("rerun the same command to resume from the checkpoint of tick 1")
+    assert "in tick" in wedged.stderr  # every thread's stack, the wedged one's included
+    assert json.loads((out / checkpoint.CHECKPOINT).read_text())["tick"] == 1
+    assert cli.main(command) == 0
     pd.testing.assert_frame_equal(_rows(out), _rows(whole))
 
 

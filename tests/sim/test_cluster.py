@@ -60,6 +60,8 @@ def test_an_experiment_on_a_cluster_equals_one_on_this_machine(tmp_path, client)
     path.write_text(RUN + '[engine]\ncluster = "local:2"\n')
     spread = Engine(plan.experiment(config.load(path)))
     assert spread.simulator.client is not None and alone.simulator.client is None
+    # a stall of this process's CPU time means a stuck tick only where the trials run here
+    assert alone.simulator.on_host_cpu and not spread.simulator.on_host_cpu
     frames = []
     for engine in (alone, spread):
         frame = engine.rows(engine.tick(engine.init(), 0)[1])

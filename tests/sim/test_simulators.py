@@ -37,7 +37,7 @@ class Fake:
     """A simulator whose speed is a lane's robot slot plus its first parameter: each robot in a
     batch of its own, 3 lanes more than the requests."""
 
-    title, compiles = "fake", False
+    title, compiles, on_host_cpu = "fake", False, True
 
     def __init__(
         self,

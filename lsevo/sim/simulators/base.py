@@ -68,6 +68,7 @@ class Simulator(Protocol):
 
     title: ClassVar[str]  # its name in messages
     compiles: ClassVar[bool]  # whether a new batch shape compiles a program first
+    on_host_cpu: bool  # whether its trials run on this process's CPU cores
     cfg: SimConfig
     periods: int
     batches: tuple[Batch, ...]

@@ -57,6 +57,7 @@ class MujocoC:
     ) -> None:
         """ValueError under jax.distributed, where every process would step the same trials."""
         self.client = None if lanes.cluster is None else cluster.connect(lanes.cluster)
+        self.on_host_cpu = self.client is None
         if jax.process_count() > 1:
             raise ValueError(
                 'impl = "c" steps trials on this host\'s cores; under jax.distributed every '
