@@ -7,8 +7,9 @@ progress and errors go to stderr. Exit statuses (`EXIT`): 0 done; 2 a mistake in
 or its inputs (an unknown robot, a malformed body, a bad parameter file or config, a results
 directory another run is writing), refused before anything is written; 3 a storage fault (a
 read-only file system, a full disk), what was already written kept consistent; 75 a run that
-stalled (`lsevo run --stall-timeout`), 130 stopped by Ctrl-C: rerun the same command to resume;
-141 stdout closed by its reader (`| head`). Each error is one line on stderr, no traceback.
+stalled (`--stall-timeout` of `lsevo run` and `lsevo evolve run`), 130 stopped by Ctrl-C:
+rerun the same command to resume; 141 stdout closed by its reader (`| head`). Each error is
+one line on stderr, no traceback.
 """
 
 from __future__ import annotations
@@ -37,6 +38,11 @@ from lsevo.sim.config import DEFAULT_RULE, RULES, Rule
 
 EXIT_USAGE, EXIT_STORAGE, EXIT_INTERRUPTED, EXIT_PIPE = 2, 3, 130, 141
 STALL_TIMEOUT_S = 600.0  # `lsevo run --stall-timeout`: a tick always uses CPU time within this
+STALL_HELP = (
+    f"where the trials run on this machine's CPU, stop (exit status {EXIT_STALLED}, resumable) "
+    "once the process has used no CPU time for S seconds, a computation that never ends "
+    f"(default {STALL_TIMEOUT_S:.0f}; 0: wait for ever)"
+)
 TRACKS = {"csv": "track.csv"}  # `lsevo run --track`: the tracker's file in the results directory
 RESUMABLE = ("lsevo run", "lsevo evolve")  # commands whose work a rerun resumes
 KEPT = "; what was written is kept, rerun to resume"
@@ -45,8 +51,8 @@ EXIT = {
     EXIT_USAGE: "a mistake in the command or its inputs, or a results directory in use; "
     "nothing written",
     EXIT_STORAGE: "a storage fault (read-only, full disk); what was written is kept consistent",
-    EXIT_STALLED: "stalled: no CPU time used for --stall-timeout seconds (a tick that never "
-    "ends); rerun the same command to resume",
+    EXIT_STALLED: "stalled: no CPU time used for --stall-timeout seconds (a computation that "
+    "never ends); rerun the same command to resume",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C); rerun the same command to resume",
     EXIT_PIPE: "stdout was closed before all of it was written (a reader such as `head` that "
     "stops early), as a shell reports a program SIGPIPE stopped",
@@ -524,7 +530,7 @@ def cmd_evolve_run(args: argparse.Namespace) -> None:
     try:
         cfg = loop.load(args.config)
         runtime.setup()
-        done = loop.run(cfg, args.out, args.max_minutes)
+        done = loop.run(cfg, args.out, args.max_minutes, stall_s=args.stall_timeout or None)
     except (ConfigError, ExperimentError) as e:
         raise UsageError(str(e)) from e
     state = "complete" if done.complete else "not finished; rerun the same command to resume"
@@ -650,9 +656,7 @@ def parser() -> argparse.ArgumentParser:
         type=seconds_or_off,
         default=STALL_TIMEOUT_S,
         metavar="S",
-        help="where the trials run on this machine's CPU, stop (exit status "
-        f"{EXIT_STALLED}, resumable) once the process has used no CPU time for S seconds, a "
-        f"tick that never ends (default {STALL_TIMEOUT_S:.0f}; 0: wait for ever)",
+        help=STALL_HELP,
     )
     dist = run.add_argument_group("several hosts (docs/scaling.md)")
     dist.add_argument(
@@ -718,6 +722,13 @@ def parser() -> argparse.ArgumentParser:
     er.add_argument("--out", required=True, metavar="DIR", help="results directory")
     er.add_argument("--max-minutes", type=float, metavar="M", help="wall budget of this call")
     er.add_argument("--no-report", action="store_true", help="do not write DIR/report")
+    er.add_argument(
+        "--stall-timeout",
+        type=seconds_or_off,
+        default=STALL_TIMEOUT_S,
+        metavar="S",
+        help=STALL_HELP,
+    )
     er.set_defaults(func=cmd_evolve_run)
     erep = evo_sub.add_parser("report", help="one report of one or several evolution runs")
     erep.add_argument("dirs", nargs="+", metavar="DIR", help="evolution results directories")

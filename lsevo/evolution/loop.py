@@ -67,7 +67,8 @@ from lsevo.experiment.runner import open_directory
 from lsevo.robots.body import Module, parse
 from lsevo.robots.body import format as notation
 from lsevo.robots.traits import traits
-from lsevo.runtime import checks
+from lsevo.runtime import checks, stall
+from lsevo.sim import backend
 from lsevo.sim.union import Layout, grown
 from lsevo.store import directory, generations
 from lsevo.store.files import json_value
@@ -355,6 +356,15 @@ def history(records: list[dict[str, Any]]) -> tuple[dict[int, Individual], list[
     return every, list(records[-1]["population"]) if records else []
 
 
+def _stalled(out: Path, generation: int, idle: float) -> str:
+    """The line a stalled evolution ends with (lsevo.runtime.stall.ending)."""
+    return (
+        f"{out}: generation {generation} stalled: the process used no CPU time for {idle:.0f} s "
+        f"(a computation that never ends, docs/performance.md); stopped with exit status "
+        f"{stall.EXIT_STALLED}: rerun the same command to resume from generation {generation}"
+    )
+
+
 def run(
     cfg: EvolveConfig,
     out: str | Path,
@@ -362,6 +372,7 @@ def run(
     learn_fn: Callable[..., list[Learned]] = learn,
     log: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True),
     until: int | None = None,
+    stall_s: float | None = None,
 ) -> Summary:
     """Start or resume the evolution `cfg` in `out`, holding its lock (ExperimentError while
     another process holds it, lsevo.store.directory.locked).
@@ -370,7 +381,10 @@ def run(
     long as the last) would end past that wall time; every call runs at least one generation.
     With `until`, stop once the directory holds that many generations (a later call with a
     larger one, or none, goes on: the generations are those of one uninterrupted run).
-    `learn_fn` stands in for lsevo.evolution.learn.learn (tests give a cheap one).
+    `learn_fn` stands in for lsevo.evolution.learn.learn (tests give a cheap one). `stall_s`:
+    where the trials run on this process's CPU cores, end the process (exit status
+    `lsevo.runtime.stall.EXIT_STALLED`) once it has used no CPU time for that many seconds, a
+    generation that never ends (None: wait for ever).
     """
     out = Path(out)
     with directory.locked(out):  # one writer at a time, as `lsevo run`
@@ -381,15 +395,18 @@ def run(
         expected = records[-1]["seconds"] if records else 0.0
         generation, ran = len(records), 0
         stop = cfg.generations if until is None else min(until, cfg.generations)
-        while generation < stop:
-            elapsed = time.perf_counter() - started
-            if max_minutes is not None and ran and elapsed + expected > 60 * max_minutes:
-                break
-            record = _generation(cfg, records, born, alive, learn_fn)
-            generations.write(out, record)
-            records.append(record)
-            born.update((b["id"], individual_of(b, generation)) for b in record["born"])
-            alive, expected = record["population"], record["seconds"]
-            log(_line(cfg, record))
-            generation, ran = generation + 1, ran + 1
+        here = backend.on_host_cpu(backend.resolved(cfg.shared.sim), cfg.shared.lanes)
+        end = stall.ending(lambda idle: _stalled(out, generation, idle))
+        with stall.watch(stall_s if here else None, end):
+            while generation < stop:
+                elapsed = time.perf_counter() - started
+                if max_minutes is not None and ran and elapsed + expected > 60 * max_minutes:
+                    break
+                record = _generation(cfg, records, born, alive, learn_fn)
+                generations.write(out, record)
+                records.append(record)
+                born.update((b["id"], individual_of(b, generation)) for b in record["born"])
+                alive, expected = record["population"], record["seconds"]
+                log(_line(cfg, record))
+                generation, ran = generation + 1, ran + 1
     return Summary(generation, cfg.generations, ran, time.perf_counter() - started)

@@ -24,9 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import faulthandler
 import json
-import os
 import platform
 import signal
 import subprocess
@@ -281,26 +279,15 @@ def _stored_best(out: Path, parts: dict[str, int]) -> float:
     return best
 
 
-def _halt(out: Path, where: Callable[[], tuple[int, int]]) -> Callable[[float], None]:
-    """What a stalled run does (lsevo.runtime.stall), given `where` (the tick in flight, the
-    last checkpointed one): print every thread's Python stack (for a report) and then one line
-    that says what happened, and end the process with `EXIT_STALLED`. Nothing is lost but the
-    tick in flight: the directory is consistent at every instant, so a rerun resumes."""
-
-    def halt(idle: float) -> None:
-        tick, saved = where()
-        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
-        resume = f"from the checkpoint of tick {saved}" if saved >= 0 else "from tick 0"
-        print(
-            f"\n{out}: tick {tick} stalled: the process used no CPU time for {idle:.0f} s (a "
-            f"computation that never ends, docs/performance.md); stopped with exit status "
-            f"{stall.EXIT_STALLED}: rerun the same command to resume {resume}",
-            file=sys.stderr,
-            flush=True,
-        )
-        os._exit(stall.EXIT_STALLED)
-
-    return halt
+def _stalled(out: Path, tick: int, saved: int, idle: float) -> str:
+    """The line a stalled run ends with (lsevo.runtime.stall.ending): tick `tick` in flight,
+    the last checkpoint after tick `saved` (-1: none)."""
+    resume = f"from the checkpoint of tick {saved}" if saved >= 0 else "from tick 0"
+    return (
+        f"{out}: tick {tick} stalled: the process used no CPU time for {idle:.0f} s (a "
+        f"computation that never ends, docs/performance.md); stopped with exit status "
+        f"{stall.EXIT_STALLED}: rerun the same command to resume {resume}"
+    )
 
 
 def run(
@@ -352,7 +339,8 @@ def _run(
     stop = _Stop()
     watched = stall_s if engine.simulator.on_host_cpu else None
     tty = show_progress and sys.stderr.isatty()
-    with _interruptible(stop, tty), stall.watch(watched, _halt(out, lambda: (tick, saved))):
+    end = stall.ending(lambda idle: _stalled(out, tick, saved, idle))
+    with _interruptible(stop, tty), stall.watch(watched, end):
         t0, evals, lanes_used, saved, log = time.perf_counter(), 0, 0, tick - 1, []
         finished = engine.finished(states)  # every process computes it: a collective
         if show_progress and finished < len(engine.runs):

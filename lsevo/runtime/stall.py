@@ -6,7 +6,8 @@ outside it notices: the run just halts. Where a process does its work on its own
 a process that uses (almost) no CPU time for minutes is stuck, however slow the machine or
 busy its other jobs. `watch` runs a thread that samples the process's CPU time (all its
 threads) and calls `on_stall` once such a stall lasts `seconds`; the caller decides what to
-do then (`lsevo run` ends the process with `EXIT_STALLED`, to be resumed from its checkpoint).
+do then (`ending`: `lsevo run` and `lsevo evolve` end the process with `EXIT_STALLED`, to be
+resumed from their last checkpoint).
 
 Time in which the process could not run is nobody's stall: a sample that comes late (the
 process was stopped by SIGSTOP, the machine suspended) starts the count again.
@@ -15,10 +16,14 @@ process was stopped by SIGSTOP, the machine suspended) starts the count again.
 from __future__ import annotations
 
 import contextlib
+import faulthandler
+import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import NoReturn
 
 EXIT_STALLED = 75  # EX_TEMPFAIL: nothing is wrong with the command; run it again
 MIN_CPU_S = 1.0  # a stall uses less CPU time than this in all (or a tenth of a short one)
@@ -86,3 +91,16 @@ def watch(
     finally:
         done.set()
         thread.join()
+
+
+def ending(line: Callable[[float], str]) -> Callable[[float], NoReturn]:
+    """An `on_stall` that ends the process: every thread's Python stack on stderr (for a
+    report), then `line(idle seconds)`, then exit status `EXIT_STALLED`. For a process whose
+    files are consistent at every instant, so that a rerun resumes."""
+
+    def end(idle: float) -> NoReturn:
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        print(f"\n{line(idle)}", file=sys.stderr, flush=True)
+        os._exit(EXIT_STALLED)
+
+    return end

@@ -29,7 +29,7 @@ import numpy as np
 with contextlib.redirect_stdout(io.StringIO()):  # MJX prints to stdout when warp is absent
     from mujoco import mjx
 
-from lsevo.sim.config import IMPLS, Impl, SimConfig, runs_warp
+from lsevo.sim.config import IMPLS, Impl, Lanes, SimConfig, runs_c, runs_warp
 
 # Most contacts MuJoCo's collision functions make for a pair of geom types (plane, sphere,
 # capsule, box); any other pair may make up to mjMAXCONPAIR.
@@ -59,6 +59,15 @@ def resolved(cfg: SimConfig, impl: Impl | None = None) -> SimConfig:
     "auto" leaves to the simulator (the floor contacts) resolved for it: the physics it runs."""
     cfg = cfg.replace(impl=resolve(cfg.impl if impl is None else impl))
     return cfg.replace(collision=cfg.geometry)
+
+
+def on_host_cpu(cfg: SimConfig, lanes: Lanes) -> bool:
+    """Whether the trials of `cfg` (impl resolved) run on this process's CPU cores: MuJoCo C
+    without a Dask cluster, MJX where JAX runs on the CPU (then a process that uses no CPU
+    time is stuck: lsevo.runtime.stall)."""
+    if runs_c(cfg.impl):
+        return lanes.cluster is None
+    return jax.default_backend() == "cpu"
 
 
 def check_available(impl: Impl) -> None:

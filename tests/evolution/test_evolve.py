@@ -7,6 +7,7 @@ import re
 import shutil
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import jax
@@ -208,6 +209,39 @@ def test_a_run_split_by_max_minutes_or_killed_equals_an_uninterrupted_one(whole,
     assert evolve.run(config(), halted, learn_fn=FakeLearn(), log=print, until=3).ran == 0
     assert evolve.run(config(), halted, learn_fn=FakeLearn(), log=print, until=9).ran == 1
     assert timeless(halted) == timeless(out)
+
+
+WEDGED = textwrap.dedent(
+    """
+    import sys, threading
+    from tests.evolution.test_evolve import FakeLearn, config
+    from lsevo.evolution import loop
+
+    class Wedged(FakeLearn):
+        def __call__(self, *args, **kwargs):
+            if len(self.calls) == 2:  # generation 2: a computation that never ends
+                threading.Event().wait()
+            return super().__call__(*args, **kwargs)
+
+    loop.run(config(), sys.argv[1], learn_fn=Wedged(), log=print, stall_s=1.0)
+    """
+)
+
+
+def test_a_stalled_generation_exits_75_in_one_line_and_resumes_to_the_same_records(whole, tmp_path):
+    out, stalled = whole[0], tmp_path / "stalled"
+    wedged = subprocess.run(
+        [sys.executable, "-c", WEDGED, str(stalled)], capture_output=True, text=True, timeout=120
+    )
+    assert wedged.returncode == 75
+    assert (
+        wedged.stderr.strip()
+        .splitlines()[-1]
+        .startswith(f"{stalled}: generation 2 stalled: the process used no CPU time for ")
+    )
+    assert len(generations.read(stalled)) == 2
+    assert evolve.run(config(), stalled, learn_fn=FakeLearn(), log=print).ran == 2
+    assert timeless(stalled) == timeless(out)
 
 
 def test_a_directory_takes_only_its_own_config(whole):

@@ -84,7 +84,7 @@ class MjxJax:
         if lanes.cluster is not None:
             raise ValueError(f"[engine] cluster spreads MuJoCo C trials: impl is {cfg.impl!r}")
         self.cfg, self.periods, self.growth, self.devices = cfg, periods, lanes.lane_growth, devices
-        self.on_host_cpu = all(d.platform == "cpu" for d in devices.mesh.devices.flat)
+        self.on_host_cpu = backend.on_host_cpu(cfg, lanes)
         self.where = where(groups, len(bodies.bodies))
         self.batches = tuple(
             mjx_batch(

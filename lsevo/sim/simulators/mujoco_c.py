@@ -13,7 +13,7 @@ import numpy as np
 
 from lsevo.robots.body import Module
 from lsevo.runtime.hosts import Devices, to_host
-from lsevo.sim import cluster, cpg
+from lsevo.sim import backend, cluster, cpg
 from lsevo.sim.config import SimConfig
 from lsevo.sim.mjcf import mj_model
 from lsevo.sim.simulators.base import Batch, Bodies, Lanes, where
@@ -57,7 +57,7 @@ class MujocoC:
     ) -> None:
         """ValueError under jax.distributed, where every process would step the same trials."""
         self.client = None if lanes.cluster is None else cluster.connect(lanes.cluster)
-        self.on_host_cpu = self.client is None
+        self.on_host_cpu = backend.on_host_cpu(cfg, lanes)
         if jax.process_count() > 1:
             raise ValueError(
                 'impl = "c" steps trials on this host\'s cores; under jax.distributed every '
