@@ -9,8 +9,8 @@ Importing this module registers two ids (or name it in make: "lsevo.interop.gym:
 `lsevo.robots.body.Module`; `seconds`, `cfg` (a SimConfig) and `rule` (the CPG neighbour rule)
 are the trial's. The physics is the MuJoCo C trials' model (`mj_model(body, cfg)` with impl "c")
 with the trials' servo model (`SimConfig.servo`): under the position servo the set-points slew
-towards the targets at the servo's speed limit within a control period, in float32 as
-`lsevo.sim.trial.setpoints` computes them; under the velocity servo each period holds
+towards the targets at the servo's speed limit within a control period (`lsevo.sim.trial.slew`,
+in float32 as `lsevo.sim.trial.setpoints` computes them); under the velocity servo each period holds
 `lsevo.sim.trial.velocity_command`. So an action sequence gives the physics of
 `lsevo evaluate`'s MuJoCo C trial.
 
@@ -52,6 +52,7 @@ from lsevo.sim.trial import (
     motor_target,
     num_periods,
     rollout_c,
+    slew,
     velocity_command,
 )
 
@@ -134,13 +135,12 @@ class RobotEnv(gymnasium.Env):
         target = np.asarray(motor_target(np.clip(action, -1.0, 1.0), self.cfg), np.float32)
         if self.cfg.servo == "velocity":  # one command from the angles at the period's start
             self.data.ctrl[:] = velocity_command(target, self.data.qpos[self.angles], self.cfg)
-        max_delta = np.float32(self.cfg.speed_limit * self.cfg.timestep)
+        max_delta = self.cfg.speed_limit * self.cfg.timestep
         for _ in range(self.cfg.substeps):
             time = self.data.time
             if self.cfg.servo != "velocity":
-                slewed = self.setpoint + np.clip(target - self.setpoint, -max_delta, max_delta)
-                self.setpoint = slewed
-                self.data.ctrl[:] = slewed
+                self.setpoint = slew(self.setpoint, target, max_delta)
+                self.data.ctrl[:] = self.setpoint
             mujoco.mj_step(self.model, self.data)
             if not (np.isfinite(self.data.qpos).all() and self.data.time > time):
                 return False

@@ -43,9 +43,11 @@ def num_periods(seconds: float, cfg: SimConfig) -> int:
     return round(periods)
 
 
-def _slew(setpoint: jax.Array, target: jax.Array, max_delta: float) -> jax.Array:
-    """Servo set-point one physics step later: towards the target, at most max_delta."""
-    return setpoint + jnp.clip(target - setpoint, -max_delta, max_delta)
+def slew(setpoint: jax.Array, target: jax.Array, max_delta: float) -> jax.Array:
+    """The position servo's set-point one physics step later: towards the target, at most
+    max_delta (rad). The arrays' own clip: one law for traced JAX arrays and for the numpy
+    arrays of the Gymnasium environment's stepping, in their dtype."""
+    return setpoint + (target - setpoint).clip(-max_delta, max_delta)
 
 
 def scatter(hinge_index: jax.Array, values: jax.Array, num_actuators: int) -> jax.Array:
@@ -106,7 +108,7 @@ def period_step(
 
     def physics(carry, _):
         data, setpoint, target = carry
-        setpoint = _slew(setpoint, target, max_delta)
+        setpoint = slew(setpoint, target, max_delta)
         ctrl = scatter(hinge_index, setpoint, mx.nu)
         return (mjx.step(mx, data.replace(ctrl=ctrl)), setpoint, target), None
 
@@ -218,7 +220,7 @@ def setpoints(net: cpg.Network, cfg: SimConfig, periods: int, params: jax.Array)
     max_delta = cfg.speed_limit * cfg.timestep
 
     def physics(setpoint, target):
-        setpoint = _slew(setpoint, target, max_delta)
+        setpoint = slew(setpoint, target, max_delta)
         return setpoint, setpoint
 
     per_step = jnp.repeat(targets, cfg.substeps, axis=0)
