@@ -3,7 +3,10 @@
 The paper's experiment is 3 learners x 20 robots x 30 runs = 1,800 runs; at d = 30 this times
 one step of each learner for all of them at once, BO with its (budget = 300)-row buffer holding
 299 points (its last, most expensive step; every BO step costs the same on fixed shapes).
-Works unchanged on CPU and GPU; prints the JAX backend and device.
+Works unchanged on CPU and GPU; prints the JAX backend and device. The learners run as lsevo
+runs them (`lsevo.runtime.install_workarounds`: on the CPU, eigh calls LAPACK one matrix at a
+time); `--cpu-lapack` times each learner once more with JAX's own batched LAPACK rules, side by
+side (on the CPU that may hang: lsevo/runtime/cpu_linalg.py).
 
     python experiments/bench_learners.py --out /tmp/bench_learners.json
 """
@@ -19,8 +22,9 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from lsevo import learners
+from lsevo import learners, runtime
 from lsevo.learners import base
+from lsevo.runtime import cpu_linalg
 
 
 def filled_bo_state(strategy: learners.Strategy, keys: jax.Array, points: int) -> base.State:
@@ -84,21 +88,29 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=300)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--learners", default=",".join(learners.NAMES))
+    parser.add_argument(
+        "--cpu-lapack", action="store_true", help="also time JAX's own batched LAPACK rules"
+    )
     args = parser.parse_args()
+    runtime.install_workarounds()
 
     device = jax.devices()[0]
     print(f"JAX {jax.__version__}, backend {jax.default_backend()}, device {device.device_kind}")
     print(f"{args.runs} runs vmapped, d = {args.dims}, budget {args.budget}")
     print(f"{'learner':8s} {'max_batch':>9s} {'median s':>9s} {'min s':>9s} {'1st call s':>10s}")
     results = {}
+    rules = [("", False), (" (LAPACK batched)", True)] if args.cpu_lapack else [("", False)]
     for name in args.learners.split(","):
-        row = bench(name, args.runs, args.dims, args.budget, args.repeats)
-        results[name] = row
-        print(
-            f"{name:8s} {row['max_batch']:9d} {row['median_s']:9.4f} {row['min_s']:9.4f} "
-            f"{row['first_call_s']:10.2f}",
-            flush=True,
-        )
+        for suffix, lapack in rules:
+            cpu_linalg.install(lapack=lapack)
+            row = bench(name, args.runs, args.dims, args.budget, args.repeats)
+            results[name + suffix] = row
+            print(
+                f"{name + suffix:8s} {row['max_batch']:9d} {row['median_s']:9.4f} "
+                f"{row['min_s']:9.4f} {row['first_call_s']:10.2f}",
+                flush=True,
+            )
+    cpu_linalg.install()
     report = {
         "jax": jax.__version__,
         "backend": jax.default_backend(),
