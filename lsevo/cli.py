@@ -120,10 +120,14 @@ def seconds(text: str) -> float:
 def seconds_or_off(text: str) -> float:
     """An argparse type: a positive, finite number of seconds, or 0 for none."""
     try:
-        off = float(text) == 0
+        value = float(text)
     except ValueError:
-        off = False
-    return 0.0 if off else seconds(text)
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} must be a positive, finite number of seconds, or 0 for none"
+        )
+    return value
 
 
 def at_least(minimum: int) -> Callable[[str], int]:

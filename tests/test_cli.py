@@ -206,6 +206,9 @@ def _one_line_error(capsys, argv, status=2):
         (["render", "dir", "--robot", "spider", "--seconds", "-1"], "positive, finite"),
         (["render", "dir", "--robot", "spider", "--repetition", "-2"], "must not be negative"),
         (["run", "x.toml", "--out", "o", "--num-processes", "0"], "must be at least 1"),
+        (["run", "x.toml", "--out", "o", "--stall-timeout", "-3"], "or 0 for none"),
+        (["evolve", "run", "x.toml", "--out", "o", "--stall-timeout", "nan"], "or 0 for none"),
+        (["run", "x.toml", "--out", "o", "--stall-timeout", "soon"], "not a number"),
     ],
 )
 def test_argument_mistakes_are_one_line_with_status_2(capsys, argv, message):
@@ -226,6 +229,7 @@ def test_version_and_exit_statuses_in_help(capsys):
     assert main(["run", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "130 interrupted (Ctrl-C); rerun the same command to resume" in text
+    assert "75 stalled: no CPU time used for --stall-timeout seconds" in text
     assert "3 a storage fault" in text and "2 a mistake" in text
 
 
