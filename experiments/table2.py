@@ -1,0 +1,160 @@
+"""The paper's Table 2 beside lsevo's, per preset, and a verdict on each of the paper's findings.
+
+    python experiments/table2.py docs/reproduction/paper/report-r5 \
+        docs/reproduction/paper-code/report-r5 --out docs/reproduction/table2.md
+
+Each argument is a report directory of `lsevo report` (its summary.json); the table gives the
+paper's value and each report's for every measure and learner, the p-value of each test, and
+the paper's findings about the learners each with the verdict of each report: whether the same
+test and post-hoc comparisons find the same thing at the same alpha, and the p-values that
+decide it. The paper's values are those of its Table 2 and its text (van Diggelen, Ferrante and
+Eiben, GECCO 2021, section 4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+LEARNERS = ("bo", "nipes", "revde")
+LABELS = {"bo": "BO", "nipes": "NIPES", "revde": "RevDE"}
+MEASURES = ("MBF", "AES", "ROB_MBF", "ROB_AES", "CON_MBF", "CON_AES")
+DIGITS = {"MBF": 2, "AES": 0, "ROB_MBF": 2, "ROB_AES": 0, "CON_MBF": 2, "CON_AES": 0}
+
+# The paper's Table 2: per measure, each learner's (mean, std or None), and the p-value as printed.
+PAPER: dict[str, tuple[dict[str, tuple[float, float | None]], str]] = {
+    "MBF": ({"bo": (4.11, 0.73), "nipes": (4.40, 1.0), "revde": (4.12, 0.77)}, "0.48"),
+    "AES": ({"bo": (149, 10), "nipes": (171, 21), "revde": (151, 13)}, "<= 0.001 (Kruskal-Wallis)"),
+    "ROB_MBF": ({"bo": (0.54, None), "nipes": (1.0, None), "revde": (0.63, None)}, "0.48"),
+    "ROB_AES": ({"bo": (96, None), "nipes": (456, None), "revde": (173, None)}, "<= 0.001"),
+    "CON_MBF": ({"bo": (0.66, 0.16), "nipes": (1.24, 0.70), "revde": (0.86, 0.28)}, "<= 0.001"),
+    "CON_AES": ({"bo": (83, 9), "nipes": (75, 9), "revde": (85, 6)}, "<= 0.001"),
+}
+
+
+@dataclass(frozen=True)
+class Finding:
+    """A claim of the paper: `measure` differs (or, `differs` False, does not) between the
+    learners; with `higher`, NIPES's is higher (True) or lower (False) than both BO's and
+    RevDE's, each post-hoc comparison significant."""
+
+    text: str
+    measure: str
+    differs: bool
+    higher: bool | None = None
+
+
+FINDINGS = (
+    Finding("No difference in MBF between the learners", "MBF", differs=False),
+    Finding("NIPES's AES higher than BO's and RevDE's", "AES", differs=True, higher=True),
+    Finding("NIPES's ROB-AES higher than BO's and RevDE's", "ROB_AES", differs=True, higher=True),
+    Finding("NIPES's CON-MBF higher than BO's and RevDE's", "CON_MBF", differs=True, higher=True),
+    Finding("NIPES's CON-AES lower than BO's and RevDE's", "CON_AES", differs=True, higher=False),
+)
+
+
+def _p(p: float) -> str:
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+
+
+def _is(p: float) -> str:
+    """'p < 0.001' or 'p = 0.019'."""
+    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
+
+
+def _value(mean: float, std: float | None, digits: int) -> str:
+    text = f"{mean:.{digits}f}"
+    return text if std is None else f"{text} ± {std:.{digits}f}"
+
+
+def _pair(test: dict[str, Any], other: str) -> dict[str, Any] | None:
+    """The post-hoc comparison of NIPES with `other`, if the test made one."""
+    for pair in test.get("posthoc", []):
+        if {pair["first"], pair["second"]} == {"nipes", other}:
+            return pair
+    return None
+
+
+def verdict(summary: dict[str, Any], finding: Finding) -> str:
+    """'holds' or 'does not hold', and the p-values that decide it."""
+    test = summary["tests"][finding.measure]
+    overall = _is(test["p_value"])
+    if not finding.differs:
+        return ("holds" if not test["significant"] else "does not hold") + f" ({overall})"
+    if not test["significant"]:
+        return f"does not hold ({overall}, not significant)"
+    values = summary["learners"]
+    reasons, holds = [overall], True
+    for other in ("bo", "revde"):
+        pair = _pair(test, other)
+        side = values["nipes"][finding.measure] > values[other][finding.measure]
+        if pair is None:
+            return f"does not hold ({overall}; no post-hoc comparison with {LABELS[other]})"
+        adjusted = pair.get("p_adjusted", pair["p_value"])
+        holds &= bool(pair["significant"]) and side == finding.higher
+        way = "higher" if side else "lower"
+        reasons.append(f"vs {LABELS[other]}: {way}, {_is(adjusted)} (corrected)")
+    return ("holds" if holds else "does not hold") + f" ({'; '.join(reasons)})"
+
+
+def table(reports: dict[str, dict[str, Any]]) -> str:
+    """The markdown page: the measures side by side, then the findings and their verdicts."""
+    names = list(reports)
+    counts = ", ".join(
+        f"{name}: {len(s['experiment']['robots'])} robots x {s['experiment']['repetitions']} "
+        "repetitions"
+        for name, s in reports.items()
+    )
+    lines = [
+        "# The paper's Table 2 beside lsevo's",
+        "",
+        f"Generated by `experiments/table2.py` from the reports' summary.json ({counts}). "
+        "Mean ± std over robots (ROB-: the variance over robots); p: each report's test of "
+        "the learners (section 2 of its report names the test).",
+        "",
+        "| measure | learner | the paper | " + " | ".join(names) + " |",
+        "|---|---|---|" + "---|" * len(names),
+    ]
+    for measure in MEASURES:
+        digits, (paper, paper_p) = DIGITS[measure], PAPER[measure]
+        for learner in LEARNERS:
+            cells = []
+            for summary in reports.values():
+                row = summary["learners"][learner]
+                cells.append(_value(row[measure], row.get(f"{measure}_std"), digits))
+            lines.append(
+                f"| {measure.replace('_', '-')} | {LABELS[learner]} | "
+                f"{_value(*paper[learner], digits)} | " + " | ".join(cells) + " |"
+            )
+        ps = [_p(s["tests"][measure]["p_value"]) for s in reports.values()]
+        lines.append(f"| | p | {paper_p} | " + " | ".join(ps) + " |")
+    lines += ["", "| the paper's finding | " + " | ".join(names) + " |"]
+    lines.append("|---|" + "---|" * len(names))
+    for finding in FINDINGS:
+        cells = [verdict(summary, finding) for summary in reports.values()]
+        lines.append(f"| {finding.text} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("reports", nargs="+", type=Path, help="report directories")
+    parser.add_argument("--out", type=Path, required=True, help="markdown file to write")
+    args = parser.parse_args(argv)
+    reports = {}
+    for directory in args.reports:
+        path = directory / "summary.json"
+        try:
+            summary = json.loads(path.read_text())
+        except (OSError, ValueError) as e:
+            parser.error(f"{path}: not a report's summary ({e})")
+        reports[summary["experiment"].get("preset") or directory.name] = summary
+    args.out.write_text(table(reports))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

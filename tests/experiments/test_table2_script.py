@@ -1,0 +1,88 @@
+"""experiments/table2.py: the verdicts on the paper's findings from hand-made report summaries,
+and the side-by-side table's cells."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests import scripts
+
+SCRIPT = Path(__file__).parents[2] / "experiments" / "table2.py"
+
+
+@pytest.fixture(scope="module")
+def script():
+    return scripts.load(SCRIPT)
+
+
+def _test(p, significant, posthoc=()):
+    pairs = [
+        {"first": a, "second": b, "p_value": q / 3, "p_adjusted": q, "significant": q < 0.05}
+        for a, b, q in posthoc
+    ]
+    return {"p_value": p, "significant": significant, "posthoc": pairs}
+
+
+def _summary(values, tests):
+    """A report summary: per learner a value of every measure (its std half of it)."""
+    learners = {}
+    for learner, value in values.items():
+        row = {m: value for m in ("MBF", "AES", "ROB_MBF", "ROB_AES", "CON_MBF", "CON_AES")}
+        learners[learner] = row | {f"{m}_std": value / 2 for m in ("MBF", "AES", "CON_MBF")}
+    return {
+        "experiment": {"robots": ["snake", "spider"], "repetitions": 5, "preset": "paper"},
+        "learners": learners,
+        "tests": tests,
+    }
+
+
+NIPES_HIGH = {"bo": 1.0, "nipes": 3.0, "revde": 2.0}
+
+
+def test_a_difference_holds_only_with_both_post_hoc_pairs_significant_the_right_way(script):
+    finding = script.Finding("NIPES's AES higher", "AES", differs=True, higher=True)
+    both = _test(0.0004, True, [("bo", "nipes", 0.002), ("nipes", "revde", 0.03)])
+    assert script.verdict(_summary(NIPES_HIGH, {"AES": both}), finding) == (
+        "holds (p < 0.001; vs BO: higher, p = 0.002 (corrected); "
+        "vs RevDE: higher, p = 0.030 (corrected))"
+    )
+    one = _test(0.01, True, [("bo", "nipes", 0.002), ("nipes", "revde", 0.2)])
+    assert script.verdict(_summary(NIPES_HIGH, {"AES": one}), finding).startswith(
+        "does not hold (p = 0.010; vs BO: higher"
+    )
+    lower = script.Finding("NIPES's AES lower", "AES", differs=True, higher=False)
+    assert script.verdict(_summary(NIPES_HIGH, {"AES": both}), lower).startswith("does not hold")
+    flat = _test(0.3, False)
+    assert script.verdict(_summary(NIPES_HIGH, {"AES": flat}), finding) == (
+        "does not hold (p = 0.300, not significant)"
+    )
+
+
+def test_no_difference_holds_where_the_test_finds_none(script):
+    finding = script.FINDINGS[0]
+    assert finding.measure == "MBF" and not finding.differs
+    assert script.verdict(_summary(NIPES_HIGH, {"MBF": _test(0.48, False)}), finding) == (
+        "holds (p = 0.480)"
+    )
+    assert script.verdict(_summary(NIPES_HIGH, {"MBF": _test(0.01, True)}), finding) == (
+        "does not hold (p = 0.010)"
+    )
+
+
+def test_the_table_puts_the_paper_beside_each_report(script, tmp_path, capsys):
+    tests = {m: _test(0.5, False) for m in script.MEASURES}
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "summary.json").write_text(json.dumps(_summary(NIPES_HIGH, tests)))
+    out = tmp_path / "table2.md"
+    script.main([str(report), "--out", str(out)])
+    text = out.read_text()
+    assert "| MBF | NIPES | 4.40 ± 1.00 | 3.00 ± 1.50 |" in text
+    assert "| ROB-AES | NIPES | 456 | 3 |" in text  # no std for a variance
+    assert "| | p | 0.48 | 0.500 |" in text
+    assert "(paper: 2 robots x 5 repetitions)" in text
+    assert text.count("| does not hold") == 4 and "| holds (p = 0.500) |" in text
+    with pytest.raises(SystemExit):
+        script.main([str(tmp_path), "--out", str(out)])  # a folder with no summary.json
+    assert "summary.json: not a report's summary" in capsys.readouterr().err
