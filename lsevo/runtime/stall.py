@@ -46,8 +46,8 @@ class Idle:
         return cls(interval, min_cpu, wall, cpu, wall)
 
     def observe(self, wall: float, cpu: float) -> float:
-        """Take a sample; the wall seconds of the idle spell it ends (0 after any work, or
-        after a gap in the samples)."""
+        """Take a sample; the wall seconds the idle spell has lasted so far (0 once the
+        process has worked, or after a gap in the samples)."""
         late = wall - self.last_wall > LATE * self.interval
         self.last_wall = wall
         if late or cpu - self.since_cpu >= self.min_cpu:
@@ -61,19 +61,18 @@ def watch(
     seconds: float | None,
     on_stall: Callable[[float], None],
     interval: float | None = None,
-    clocks: tuple[Callable[[], float], Callable[[], float]] = (time.monotonic, time.process_time),
 ) -> Iterator[None]:
     """While the block runs, call `on_stall(idle seconds)` (from the watch's thread, once) if
     the process uses less than `MIN_CPU_S` (at most a tenth of `seconds`) of CPU time in
     `seconds` of wall time; `None`: no watch. Samples every `interval` seconds (default a
-    tenth of `seconds`, at most 30); `clocks` are the (wall, CPU) clocks."""
+    tenth of `seconds`, at most 30) of the monotonic clock and the process's CPU time."""
     if seconds is None:
         yield
         return
     if not seconds > 0:
         raise ValueError(f"a stall timeout must be a positive number of seconds, not {seconds!r}")
     every = min(seconds / 10, 30.0) if interval is None else interval
-    wall, cpu = clocks
+    wall, cpu = time.monotonic, time.process_time
     done = threading.Event()
 
     def sample() -> None:
