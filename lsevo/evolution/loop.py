@@ -356,15 +356,6 @@ def history(records: list[dict[str, Any]]) -> tuple[dict[int, Individual], list[
     return every, list(records[-1]["population"]) if records else []
 
 
-def _stalled(out: Path, generation: int, idle: float) -> str:
-    """The line a stalled evolution ends with (lsevo.runtime.stall.ending)."""
-    return (
-        f"{out}: generation {generation} stalled: the process used no CPU time for {idle:.0f} s "
-        f"(a computation that never ends, docs/performance.md); stopped with exit status "
-        f"{stall.EXIT_STALLED}: rerun the same command to resume from generation {generation}"
-    )
-
-
 def run(
     cfg: EvolveConfig,
     out: str | Path,
@@ -396,7 +387,11 @@ def run(
         generation, ran = len(records), 0
         stop = cfg.generations if until is None else min(until, cfg.generations)
         here = backend.on_host_cpu(backend.resolved(cfg.shared.sim), cfg.shared.lanes)
-        end = stall.ending(lambda idle: _stalled(out, generation, idle))
+        end = stall.ending(
+            lambda idle: stall.said(
+                f"{out}: generation {generation}", idle, f"from generation {generation}"
+            )
+        )
         with stall.watch(stall_s if here else None, end):
             while generation < stop:
                 elapsed = time.perf_counter() - started

@@ -283,11 +283,7 @@ def _stalled(out: Path, tick: int, saved: int, idle: float) -> str:
     """The line a stalled run ends with (lsevo.runtime.stall.ending): tick `tick` in flight,
     the last checkpoint after tick `saved` (-1: none)."""
     resume = f"from the checkpoint of tick {saved}" if saved >= 0 else "from tick 0"
-    return (
-        f"{out}: tick {tick} stalled: the process used no CPU time for {idle:.0f} s (a "
-        f"computation that never ends, docs/performance.md); stopped with exit status "
-        f"{stall.EXIT_STALLED}: rerun the same command to resume {resume}"
-    )
+    return stall.said(f"{out}: tick {tick}", idle, resume)
 
 
 def run(

@@ -92,6 +92,15 @@ def watch(
         thread.join()
 
 
+def said(what: str, idle: float, resume: str) -> str:
+    """The line a stalled `what` ("DIR: tick 3") ends with, and where a rerun resumes."""
+    return (
+        f"{what} stalled: the process used no CPU time for {idle:.0f} s (a computation that "
+        f"never ends, docs/performance.md); stopped with exit status {EXIT_STALLED}: rerun the "
+        f"same command to resume {resume}"
+    )
+
+
 def ending(line: Callable[[float], str]) -> Callable[[float], NoReturn]:
     """An `on_stall` that ends the process: every thread's Python stack on stderr (for a
     report), then `line(idle seconds)`, then exit status `EXIT_STALLED`. For a process whose
