@@ -67,15 +67,6 @@ TABLE: tuple[tuple[str, str, str | None], ...] = (
 COUNTS = ("robots", "runs", "partial_runs")  # learner_measures' counts, kept in summary.json
 PROGRESS = ("finished", "partial", "not_started", "expected")  # run counts per learner
 NOTHING = "no learner has a finished run yet"
-TESTS = {
-    "f_oneway": ("one-way ANOVA", "F"),
-    "kruskal": ("Kruskal-Wallis", "H"),
-    "brown-forsythe": ("Brown-Forsythe", "F"),
-    "levene": ("Levene", "F"),
-    "ttest_ind": ("Student t-test", "t"),
-    "mannwhitneyu": ("Mann-Whitney U", "U"),
-    "shapiro": ("Shapiro-Wilk", "W"),
-}
 
 
 # --- the analysis ------------------------------------------------------------------------------
@@ -432,7 +423,7 @@ def _p_text(p: float) -> str:
 
 def _statistic(test: stats.Test) -> str:
     """E.g. 'F(2, 57) = 1.23, p = 0.301'."""
-    symbol = TESTS[test.name][1]
+    symbol = stats.TESTS[test.name][1]
     df = f"({', '.join(map(str, test.df))})" if test.df else ""
     return f"{symbol}{df} = {number(test.statistic, 3)}, {_p_text(test.p_value)}"
 
@@ -529,7 +520,7 @@ def _table_blocks(analysis: Analysis) -> list[Block]:
         ]
         comparison = analysis.tests.get(measure)
         test = (
-            (TESTS[comparison.test.name][0], _p(comparison.test.p_value))
+            (comparison.test.title, _p(comparison.test.p_value))
             if comparison
             else ("not tested", "")
         )
@@ -547,7 +538,7 @@ def _comparison_blocks(comparison: stats.Comparison) -> list[Block]:
     """One measure's test: what was chosen and why, the checks, the post-hoc tests."""
     verdict = "significant" if comparison.significant else "not significant"
     facts = [
-        f"Test: {TESTS[comparison.test.name][0]}, {_statistic(comparison.test)}: {verdict} "
+        f"Test: {comparison.test.title}, {_statistic(comparison.test)}: {verdict} "
         f"at α = {comparison.alpha:g}.",
         f"Choice: {comparison.reason}.",
     ]
@@ -559,12 +550,12 @@ def _comparison_blocks(comparison: stats.Comparison) -> list[Block]:
         facts.append(f"Normality, Shapiro-Wilk: {checks}.")
     if comparison.equal_variance:
         spread = comparison.equal_variance
-        facts.append(f"Equal variances, {TESTS[spread.name][0]}: {_statistic(spread)}.")
+        facts.append(f"Equal variances, {spread.title}: {_statistic(spread)}.")
     if not comparison.posthoc:
         facts.append("Post hoc: none (the test is not significant).")
         return [Heading(comparison.measure, 3), Items(tuple(facts))]
     facts.append(
-        f"Post hoc: pairwise {TESTS[comparison.posthoc[0].test.name][0]}, "
+        f"Post hoc: pairwise {comparison.posthoc[0].test.title}, "
         f"{comparison.correction.capitalize()}-corrected over {len(comparison.posthoc)} pairs:"
     )
     rows = tuple(

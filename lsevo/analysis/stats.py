@@ -41,6 +41,16 @@ MEASURES: dict[str, tuple[str, Literal["means", "variances"]]] = {
     "CON-MBF": ("mbf_std", "means"),
     "CON-AES": ("aes_std", "means"),
 }
+# Test.name (scipy's function, or the Levene variant) -> (its name in words, its statistic)
+TESTS: dict[str, tuple[str, str]] = {
+    "f_oneway": ("one-way ANOVA", "F"),
+    "kruskal": ("Kruskal-Wallis", "H"),
+    "brown-forsythe": ("Brown-Forsythe", "F"),
+    "levene": ("Levene", "F"),
+    "ttest_ind": ("Student t-test", "t"),
+    "mannwhitneyu": ("Mann-Whitney U", "U"),
+    "shapiro": ("Shapiro-Wilk", "W"),
+}
 
 
 @dataclass(frozen=True)
@@ -51,6 +61,11 @@ class Test:
     statistic: float
     p_value: float
     df: tuple[int, ...] = ()
+
+    @property
+    def title(self) -> str:
+        """The test's name in words, as a report writes it."""
+        return TESTS[self.name][0]
 
 
 @dataclass(frozen=True)
@@ -145,7 +160,7 @@ def _choice(normality: dict[str, Test], small: list[str], spread: Test, alpha: f
         detail = ", ".join(f"{name} (p = {p:.3g})" for name, p in rejected.items())
         return f"Shapiro-Wilk rejects normality for {detail}"
     if spread.p_value <= alpha:
-        return f"{spread.name} rejects equal variances (p = {spread.p_value:.3g})"
+        return f"{spread.title} rejects equal variances (p = {spread.p_value:.3g})"
     return ""
 
 
@@ -176,7 +191,7 @@ def compare_means(
         df = _between_within(samples)
         test = Test("f_oneway", float(result.statistic), float(result.pvalue), df)
         reason = (
-            f"Shapiro-Wilk accepts normality for every group and {spread.name} accepts equal "
+            f"Shapiro-Wilk accepts normality for every group and {spread.title} accepts equal "
             f"variances (p = {spread.p_value:.3g}) -> one-way ANOVA, t-tests post hoc"
         )
         pair_test = _ttest
@@ -214,8 +229,8 @@ def compare_variances(
         sizes={name: len(values) for name, values in clean.items()},
         normality={},
         equal_variance=None,
-        reason=f"variances compared by {test.name} (Levene, center = {center}), "
-        f"pairwise {test.name} post hoc"
+        reason=f"variances compared by {test.title} (Levene, center = {center}), "
+        f"pairwise {test.title} post hoc"
         + ("; undefined: no group's deviations from its centre vary" if undefined else ""),
         test=test,
         significant=significant,

@@ -19,6 +19,7 @@ def test_normal_equal_variances_use_anova():
     assert all(test.p_value > 0.05 for test in result.normality.values())
     assert result.equal_variance.p_value > 0.05
     assert result.test.name == "f_oneway" and result.test.df == (2, 57)
+    assert "Brown-Forsythe accepts equal variances" in result.reason
     assert "one-way ANOVA" in result.reason
     assert result.test.p_value == pytest.approx(scipy_stats.f_oneway(*groups.values()).pvalue)
     assert result.significant
@@ -57,7 +58,7 @@ def test_unequal_variances_switch_to_kruskal_wallis():
     levene = scipy_stats.levene(NORMAL, 10 * NORMAL, center="median")
     assert result.equal_variance.p_value == pytest.approx(levene.pvalue)
     assert levene.pvalue < 0.05
-    assert "brown-forsythe rejects equal variances" in result.reason
+    assert "Brown-Forsythe rejects equal variances" in result.reason
     assert result.test.name == "kruskal"
 
 
@@ -97,6 +98,7 @@ def test_compare_variances():
     groups = {"bo": NORMAL, "nipes": 4 * NORMAL, "revde": 1.2 * NORMAL}
     result = stats.compare_variances(groups, "ROB-AES")
     assert result.test.name == "brown-forsythe" and result.test.df == (2, 57)
+    assert result.reason.startswith("variances compared by Brown-Forsythe (Levene")
     expected = scipy_stats.levene(*groups.values(), center="median")
     assert result.test.statistic == pytest.approx(expected.statistic)
     assert result.test.p_value == pytest.approx(expected.pvalue)
