@@ -4,7 +4,9 @@ and figures/*.png, built from `lsevo.store.results.load`'s table and manifest.
 Sections: the experiment and its progress (partial and missing runs), the paper's Table 2
 (MBF, AES, ROB-*, CON-* per learner, with the test and p-value), the statistics behind it
 (each test's choice in words, post-hoc tests), learning curves, the fitness landscape over two
-traits, and the champions (fastest robots by top speed and by MBF; with `gaits`, a GIF of each
+traits (each with its reading, `lsevo.analysis.readings`: whose 95 % bands stand apart on which
+robot; each learner's relief and leanings, and which learners do well on the same robots), and
+the champions (fastest robots by top speed and by MBF; with `gaits`, a GIF of each
 overall top-speed champion walking). As in `lsevo.analysis.measures`, only finished runs count;
 learners without one are listed but left out.
 
@@ -23,7 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from lsevo.analysis import measures, stats
+from lsevo.analysis import measures, readings, stats
 from lsevo.analysis.document import (
     FIGURES,
     Block,
@@ -82,6 +84,7 @@ class Analysis:
     learners: list[str]  # those with a finished run, in the paper's order
     evaluations: pd.DataFrame  # those learners' rows
     robots: pd.DataFrame | None  # robot_measures; None without a finished run
+    curves: pd.DataFrame | None  # learning_curves; None without a finished run
     table: pd.DataFrame | None  # learner_measures; None without a finished run
     tests: dict[str, stats.Comparison]  # empty when untested
     untested: dict[str, str]  # measure -> why it was not tested
@@ -99,8 +102,9 @@ def analyse(results: pd.DataFrame, manifest: dict, sources: Sequence[str] = ()) 
     physics = manifest.get("physics") or {}
     if not learners:
         untested = {m: NOTHING for m in stats.MEASURES}
-        return Analysis(*facts, None, None, {}, untested, physics=physics)
+        return Analysis(*facts, None, None, None, {}, untested, physics=physics)
     robots = measures.robot_measures(evaluations, budget)
+    curves = measures.learning_curves(evaluations, budget)
     tests, untested = {}, {}
     for measure in stats.MEASURES:  # a measure that cannot be tested leaves the others be
         try:
@@ -108,7 +112,7 @@ def analyse(results: pd.DataFrame, manifest: dict, sources: Sequence[str] = ()) 
         except ValueError as e:
             untested[measure] = str(e)
     table = measures.learner_measures(robots)
-    return Analysis(*facts, robots, table, tests, untested, physics=physics)
+    return Analysis(*facts, robots, curves, table, tests, untested, physics=physics)
 
 
 SIMULATORS = {"c": "MuJoCo C", "jax": "MJX (JAX)", "warp": "MJX on MuJoCo Warp"}
@@ -257,7 +261,7 @@ def draw(analysis: Analysis, traits: Traits, out: Path) -> dict[str, Plot]:
         return suite | {
             name: Plot(caption, note=f"not drawn: {NOTHING}") for name, caption in captions.items()
         }
-    curves = measures.learning_curves(analysis.evaluations, analysis.experiment["budget"])
+    curves = analysis.curves
     curves_file = figure_file("learning_curves")
     plot_learning_curves(curves, out / curves_file)
     caption = f"Mean best-so-far fitness per robot; {band_note(curves)}"
@@ -326,6 +330,32 @@ def _gait_blocks(plots: dict[str, Plot]) -> list[Block]:
 
 
 @dataclass(frozen=True)
+class Readings:
+    """What the paper reads off its figures, computed (`lsevo.analysis.readings`): each robot's
+    curve bands at the budget; each learner's landscape relief and the learners' likeness (empty,
+    with `note` saying why, where the landscape is not drawn)."""
+
+    bands: tuple[readings.Bands, ...] = ()
+    relief: dict[str, readings.Relief] = dataclasses.field(default_factory=dict)
+    likeness: dict[tuple[str, str], stats.Test] = dataclasses.field(default_factory=dict)
+    note: str = ""
+
+
+def read(analysis: Analysis, traits: Traits) -> Readings:
+    """The readings of the learning curves and of the landscape of `traits`' plane."""
+    if analysis.robots is None:
+        return Readings(note=NOTHING)
+    bands = tuple(readings.final_bands(analysis.curves, analysis.learners))
+    if traits.table is None:
+        return Readings(bands, note=traits.note)
+    if len(traits.table) < MIN_ROBOTS:
+        return Readings(bands, note=f"fewer than {MIN_ROBOTS} robots: no landscape")
+    relief = readings.relief(analysis.robots, traits.table, traits.axes, traits.scale)
+    likeness = readings.likeness(analysis.robots, analysis.learners)
+    return Readings(bands, {learner: relief[learner] for learner in analysis.learners}, likeness)
+
+
+@dataclass(frozen=True)
 class Report:
     """Everything the report shows."""
 
@@ -334,6 +364,7 @@ class Report:
     champions: dict[str, Any]
     traits: Traits
     plots: dict[str, Plot]
+    readings: Readings
 
 
 # --- summary.json ------------------------------------------------------------------------------
@@ -393,8 +424,52 @@ def _summarise_tests(analysis: Analysis) -> dict[str, dict[str, Any]]:
     }
 
 
+def _summarise_curves(found: Readings) -> dict[str, Any]:
+    """Per robot: each learner's mean and band at the budget, and the learners each one's band
+    lies above; the robots on which a learner's band lies above all others', and those with no
+    two bands apart."""
+    robots = {
+        bands.robot: {
+            "means": {name: json_value(mean) for name, mean in bands.means.items()},
+            "bands": {name: [json_value(x) for x in band] for name, band in bands.bands.items()},
+            "above": {name: list(bands.above(name)) for name in bands.bands},
+            "winner": bands.winner,
+        }
+        for bands in found.bands
+    }
+    winners: dict[str, list[str]] = {}
+    for bands in found.bands:
+        if bands.winner:
+            winners.setdefault(bands.winner, []).append(bands.robot)
+    return {
+        "evaluations": found.bands[0].evaluations if found.bands else None,
+        "robots": robots,
+        "winners": winners,
+        "no_difference": [bands.robot for bands in found.bands if not bands.apart],
+    }
+
+
+def _summarise_landscape(report: Report) -> dict[str, Any]:
+    """The plane, and per learner the landscape's lowest and highest point and its MBF's rank
+    correlation with each trait; per pair of learners, the rank correlation of their MBF."""
+    found = report.readings
+    learners = {
+        name: {
+            "min": json_value(relief.minimum),
+            "max": json_value(relief.maximum),
+            "span": json_value(relief.span),
+            "traits": {trait: _test(test) for trait, test in relief.traits.items()},
+        }
+        for name, relief in found.relief.items()
+    }
+    likeness = {f"{a}/{b}": _test(test) for (a, b), test in found.likeness.items()}
+    plane_ = {"traits": list(report.traits.axes), "scale": report.traits.scale}
+    return plane_ | {"learners": learners, "likeness": likeness, "note": found.note or None}
+
+
 def summary(report: Report) -> dict[str, Any]:
-    """summary.json: the experiment, its progress, Table 2, the tests, champions, figures."""
+    """summary.json: the experiment, its progress, Table 2, the tests, the readings of the
+    curves and the landscape, champions, figures."""
     analysis = report.analysis
     return {
         "experiment": analysis.experiment,
@@ -402,8 +477,9 @@ def summary(report: Report) -> dict[str, Any]:
         "progress": report.progress,
         "learners": _summarise_learners(analysis),
         "tests": _summarise_tests(analysis),
+        "curves": _summarise_curves(report.readings),
         "champions": report.champions,
-        "landscape": {"traits": list(report.traits.axes), "scale": report.traits.scale},
+        "landscape": _summarise_landscape(report),
         "figures": {name: plot.path or None for name, plot in report.plots.items()},
     }
 
@@ -595,12 +671,110 @@ def _statistics_blocks(analysis: Analysis) -> list[Block]:
     )
 
 
-def _figure_blocks(plots: dict[str, Plot], traits: Traits) -> list[Block]:
-    """Sections 3 and 4: learning curves and the fitness landscape."""
+def _band(mean: float, band: tuple[float, float]) -> str:
+    """'4.82 [3.91, 5.73]'."""
+    return f"{number(mean, 2)} [{number(band[0], 2)}, {number(band[1], 2)}]"
+
+
+def _reading(bands: readings.Bands) -> str:
+    """A robot's bands in words: who lies above whom, or that no two are apart."""
+    if bands.winner:
+        return f"{learner_label(bands.winner)} above all others"
+    if not bands.apart:
+        return "no two bands apart"
+    return "; ".join(
+        f"{learner_label(name)} above {_labels(bands.above(name))}"
+        for name in bands.bands
+        if bands.above(name)
+    )
+
+
+def _curve_blocks(analysis: Analysis, found: Readings) -> list[Block]:
+    """Section 3's reading: each robot's bands at the budget, and who outperforms where."""
+    if not found.bands:
+        return []
+    end = found.bands[0].evaluations
+    items = []
+    for learner in analysis.learners:
+        robots = [bands.robot for bands in found.bands if bands.winner == learner]
+        if robots:
+            items.append(f"{learner_label(learner)} above all others: {', '.join(robots)}")
+    calm = [bands.robot for bands in found.bands if not bands.apart]
+    items.append(f"No two bands apart: {', '.join(calm) or 'none'}")
+    mixed = [f"{b.robot} ({_reading(b)})" for b in found.bands if b.apart and not b.winner]
+    if mixed:
+        items.append(f"Apart, no learner above all others: {', '.join(mixed)}")
+    header = ("robot", *map(learner_label, analysis.learners), "reading")
+    rows = tuple(
+        (
+            bands.robot,
+            *(
+                _band(bands.means[name], bands.bands[name]) if name in bands.means else "-"
+                for name in analysis.learners
+            ),
+            _reading(bands),
+        )
+        for bands in found.bands
+    )
+    return [
+        Text(
+            f"Read as the paper reads its curves: two learners differ on a robot where their 95 % "
+            f"bands do not overlap, here at the budget ({end} evaluations). Mean best fitness "
+            f"[band], {UNIT}:"
+        ),
+        Table(header, rows),
+        Items(tuple(items)),
+    ]
+
+
+def _correlation(test: stats.Test) -> str:
+    """'ρ = 0.41 (p = 0.241)'."""
+    return f"ρ = {number(test.statistic, 2)} ({_p_text(test.p_value)})"
+
+
+def _landscape_blocks(analysis: Analysis, traits: Traits, found: Readings) -> list[Block]:
+    """Section 4's reading: each learner's relief and leanings, and the learners' likeness."""
+    if not found.relief:
+        return [Text(f"No reading of the landscape: {found.note}.")] if found.note else []
+    x, y = traits.axes
+    header = ("learner", "lowest", "highest", "highest − lowest", f"MBF ~ {x}", f"MBF ~ {y}")
+    rows = tuple(
+        (
+            learner_label(name),
+            number(relief.minimum, 2),
+            number(relief.maximum, 2),
+            number(relief.span, 2),
+            _correlation(relief.traits[x]),
+            _correlation(relief.traits[y]),
+        )
+        for name, relief in found.relief.items()
+    )
+    pairs = "; ".join(
+        f"{learner_label(a)} and {learner_label(b)} {_correlation(test)}"
+        for (a, b), test in found.likeness.items()
+    )
+    return [
+        Text(
+            f"The landscape's lowest and highest point ({UNIT}), and the rank correlation "
+            "(Spearman) of the robots' MBF with each trait of the plane (positive: faster "
+            "where the trait is higher):"
+        ),
+        Table(header, rows),
+        Text(
+            "Whether two learners do well on the same robots, the rank correlation of their "
+            f"per-robot MBF: {pairs}."
+        ),
+    ]
+
+
+def _figure_blocks(report: Report) -> list[Block]:
+    """Sections 3 and 4: learning curves and the fitness landscape, each with its reading."""
+    plots, traits = report.plots, report.traits
     x, y = traits.axes
     return [
         Heading("3. Learning curves"),
         *plot_blocks(plots["learning_curves"]),
+        *_curve_blocks(report.analysis, report.readings),
         Heading("4. Fitness landscape"),
         Text(
             f"Each robot is a point in the plane of two traits, {x} × {y}; the landscape is "
@@ -608,6 +782,7 @@ def _figure_blocks(plots: dict[str, Plot], traits: Traits) -> list[Block]:
             "lsevo report ... --traits X,Y."
         ),
         *plot_blocks(plots["landscape"]),
+        *_landscape_blocks(report.analysis, traits, report.readings),
     ]
 
 
@@ -653,7 +828,7 @@ def document(report: Report) -> list[Block]:
         *_experiment_blocks(report.analysis, report.progress),
         *_table_blocks(report.analysis),
         *_statistics_blocks(report.analysis),
-        *_figure_blocks(report.plots, report.traits),
+        *_figure_blocks(report),
         *_champion_blocks(report.champions),
         *_gait_blocks(report.plots),
         Heading("6. The robots"),
@@ -684,5 +859,5 @@ def write(
     plots, best = draw(analysis, traits, out), champions(analysis)
     if gaits:
         plots |= gait_plots(analysis, best, manifest, out)
-    report = Report(analysis, progress(analysis), best, traits, plots)
+    report = Report(analysis, progress(analysis), best, traits, plots, read(analysis, traits))
     return write_report(out, TITLE, document(report), summary(report), plots)

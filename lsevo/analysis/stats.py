@@ -12,6 +12,9 @@ Levene tests and Bonferroni correction when significant.
 
 Every decision is kept in the returned :class:`Comparison` so that a report can state it.
 
+Paired values (a learner's MBF and a trait over the robots, two learners' MBF):
+`rank_correlation` (Spearman).
+
 Two conditions over several measures (an evolution's conditions, one value per run):
 `rank_test` (two-sided Mann-Whitney U), its effect size `vargha_delaney` (A), and `holm`, the
 family-wise correction over the measures.
@@ -50,6 +53,7 @@ TESTS: dict[str, tuple[str, str]] = {
     "ttest_ind": ("Student t-test", "t"),
     "mannwhitneyu": ("Mann-Whitney U", "U"),
     "shapiro": ("Shapiro-Wilk", "W"),
+    "spearmanr": ("Spearman rank correlation", "ρ"),
 }
 
 
@@ -256,6 +260,23 @@ def compare_learners(
         groups = {name: values.to_numpy() for name, values in by_learner[column]}
         results[measure] = compare[kind](groups, measure, alpha, center)
     return results
+
+
+# --- correlation ---------------------------------------------------------------------------------
+
+
+def rank_correlation(first: ArrayLike, second: ArrayLike) -> Test:
+    """Spearman's rank correlation of paired values (pairs with a NaN dropped), with its
+    two-sided p-value; NaN for fewer than 3 pairs or a constant side, where it is undefined."""
+    a, b = (np.asarray(x, dtype=float) for x in (first, second))
+    if a.shape != b.shape:
+        raise ValueError(f"a rank correlation needs paired values; shapes {a.shape}, {b.shape}")
+    keep = ~(np.isnan(a) | np.isnan(b))
+    a, b = a[keep], b[keep]
+    if len(a) < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return Test("spearmanr", math.nan, math.nan, (max(len(a) - 2, 0),))
+    result = stats.spearmanr(a, b)
+    return Test("spearmanr", float(result.statistic), float(result.pvalue), (len(a) - 2,))
 
 
 # --- two samples, several measures: evolution's conditions -----------------------------------

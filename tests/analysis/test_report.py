@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 from lsevo.analysis import measures, stats
+from lsevo.analysis.plots import learner_label
 from lsevo.cli import main
 from lsevo.store import results
 from tests.store.test_results import (
@@ -117,6 +118,53 @@ def test_the_table_is_the_papers(running):
     assert f"one-way ANOVA | {p_text} |" in markdown
 
 
+def test_the_curves_are_read_at_the_budget(running):
+    """Each robot's bands at the budget: the finished runs' best fitness, mean -+ 1.96 SE."""
+    out, frame = running
+    markdown, _, summary = read(out)
+    run_table = measures.runs(frame, BUDGET)
+    done = run_table[run_table["finished"]]
+    curves = summary["curves"]
+    assert curves["evaluations"] == BUDGET and list(curves["robots"]) == sorted(ROBOTS)
+    for (learner, robot), runs in done.groupby(["learner", "robot"]):
+        best = runs["best_fitness"].to_numpy()
+        mean, half = best.mean(), 1.96 * best.std(ddof=1) / np.sqrt(len(best))
+        entry = curves["robots"][robot]
+        assert entry["means"][learner] == pytest.approx(mean)
+        assert entry["bands"][learner] == pytest.approx([mean - half, mean + half])
+    for robot, entry in curves["robots"].items():
+        lower = {name: band[0] for name, band in entry["bands"].items()}
+        for name, below in entry["above"].items():
+            assert below == [o for o, band in entry["bands"].items() if band[1] < lower[name]]
+        if entry["winner"]:
+            assert robot in curves["winners"][entry["winner"]]
+            assert len(entry["above"][entry["winner"]]) == len(LEARNERS) - 1
+    calm = [robot for robot, entry in curves["robots"].items() if not any(entry["above"].values())]
+    assert curves["no_difference"] == calm
+    assert "Read as the paper reads its curves" in markdown
+    assert f"No two bands apart: {', '.join(calm) or 'none'}" in markdown
+
+
+def test_the_landscape_is_read(running):
+    out, frame = running
+    markdown, _, summary = read(out)
+    robots = measures.robot_measures(frame, BUDGET)
+    mbf = robots["mbf"].unstack("learner")
+    likeness = summary["landscape"]["likeness"]
+    assert list(likeness) == ["bo/nipes", "bo/revde", "nipes/revde"]
+    for pair, test in likeness.items():
+        first, second = pair.split("/")
+        expected = stats.rank_correlation(mbf[first].to_numpy(), mbf[second].to_numpy())
+        assert test["statistic"] == pytest.approx(expected.statistic, nan_ok=True)
+    for learner, relief in summary["landscape"]["learners"].items():
+        assert relief["span"] == pytest.approx(relief["max"] - relief["min"])
+        assert relief["min"] <= mbf[learner].max() and relief["max"] >= mbf[learner].min()
+        assert f"| {learner_label(learner)} | {relief['min']:.2f} | {relief['max']:.2f} |" in (
+            markdown
+        )
+    assert "the rank correlation of their per-robot MBF: BO and NIPES ρ = " in markdown
+
+
 def png_size(path) -> tuple[int, int]:
     """Width and height from a PNG's header, after checking its signature."""
     data = path.read_bytes()
@@ -136,7 +184,8 @@ def test_figures_are_real_pngs_shown_in_both_texts(running):
         width, height = png_size(out / path)
         assert (out / path).stat().st_size > 30_000 and width > 1000 and height > 250
         assert f"]({path})" in markdown and f'<img src="{path}"' in html
-    assert summary["landscape"] == {"traits": ["joints", "symmetry"], "scale": "natural"}
+    assert summary["landscape"]["traits"] == ["joints", "symmetry"]
+    assert summary["landscape"]["scale"] == "natural"
 
 
 def test_html_says_what_markdown_says(running):
@@ -204,7 +253,12 @@ def test_a_finished_experiment_and_another_plane(tmp_path, capsys):
     assert printed[:3] == [str(out / name) for name in ("report.md", "index.html", "summary.json")]
     assert "Complete: all 36 runs finished." in markdown and "Partial runs" not in markdown
     assert summary["progress"]["status"] == "complete"
-    assert summary["landscape"] == {"traits": ["size", "joints"], "scale": "minmax"}
+    assert {k: summary["landscape"][k] for k in ("traits", "scale")} == {
+        "traits": ["size", "joints"],
+        "scale": "minmax",
+    }
+    assert set(summary["landscape"]["learners"]["bo"]["traits"]) == {"size", "joints"}
+    assert "MBF ~ size" in markdown
     png_size(out / "figures" / "landscape_size_joints.png")
     assert "min-max scaled" in markdown
 
