@@ -1,4 +1,5 @@
-"""The paper's Table 2 beside lsevo's, per preset, and a verdict on each of the paper's findings.
+"""The paper's Table 2 beside lsevo's, per preset, and a verdict on each of the paper's findings;
+then its readings of its learning curves, landscape and champions beside each report's.
 
     python experiments/table2.py docs/reproduction/paper/report-r5 \
         docs/reproduction/paper-code/report-r5 --out docs/reproduction/table2.md
@@ -7,8 +8,12 @@ Each argument is a report directory of `lsevo report` (its summary.json); the ta
 paper's value and each report's for every measure and learner, the p-value of each test, and
 the paper's findings about the learners each with the verdict of each report: whether the same
 test and post-hoc comparisons find the same thing at the same alpha, and the p-values that
-decide it. The paper's values are those of its Table 2 and its text (van Diggelen, Ferrante and
-Eiben, GECCO 2021, section 4).
+decide it. Then the paper's reading of its learning curves robot by robot (which learner's
+95 % band lies above both others', or no difference) beside each report's (section 3 of the
+report, the same rule at the budget); its claims about the landscape (section 4: which learners
+do well on the same robots, whose landscape varies most, NIPES's leaning to many joints) with
+each report's numbers; and its fastest robots beside each report's. The paper's values are
+those of its Table 2 and its text (van Diggelen, Ferrante and Eiben, GECCO 2021, section 4).
 """
 
 from __future__ import annotations
@@ -33,6 +38,21 @@ PAPER: dict[str, tuple[dict[str, tuple[float, float | None]], str]] = {
     "CON_MBF": ({"bo": (0.66, 0.16), "nipes": (1.24, 0.70), "revde": (0.86, 0.28)}, "<= 0.001"),
     "CON_AES": ({"bo": (83, 9), "nipes": (75, 9), "revde": (85, 6)}, "<= 0.001"),
 }
+
+
+# The paper's reading of its learning curves (section 4): the robots on which a learner's band
+# lies above both others', and those with no difference; it names 15 of its 20 robots.
+PAPER_WINNERS = {
+    "nipes": ("babyb", "longleg", "penguin", "pentapod", "snake", "tinlicker"),
+    "bo": ("turtle",),
+}
+PAPER_CALM = ("babya", "gecko", "insect", "linkin", "spider", "stingray", "ww", "zappa")
+# Its champions: the fastest robots by top speed and by MBF (cm/s).
+PAPER_CHAMPIONS = {
+    "top_speed": (("snake", 17.76), ("insect", 14.71), ("spider", 14.33)),
+    "mbf": (("snake", 6.07), ("pentapod", 5.93), ("spider", 5.86)),
+}
+RANKINGS = {"top_speed": ("fitness", "Fastest by top speed"), "mbf": ("MBF", "Fastest by MBF")}
 
 
 @dataclass(frozen=True)
@@ -100,8 +120,152 @@ def verdict(summary: dict[str, Any], finding: Finding) -> str:
     return ("holds" if holds else "does not hold") + f" ({'; '.join(reasons)})"
 
 
+def paper_reading(robot: str) -> str:
+    """What the paper says of a robot's learning curves."""
+    for learner, robots in PAPER_WINNERS.items():
+        if robot in robots:
+            return f"{LABELS[learner]} above both others"
+    return "no difference" if robot in PAPER_CALM else "not named"
+
+
+def reading(summary: dict[str, Any], robot: str) -> str:
+    """What a report's curves say of a robot, in the paper's words; '-' if it has no such robot."""
+    entry = summary.get("curves", {}).get("robots", {}).get(robot)
+    if entry is None:
+        return "-"
+    if entry["winner"]:
+        return f"{LABELS.get(entry['winner'], entry['winner'])} above both others"
+    if not any(entry["above"].values()):
+        return "no difference"
+    return "apart, none above both others"
+
+
+def curve_lines(reports: dict[str, dict[str, Any]]) -> list[str]:
+    """Robot by robot, the paper's reading of its curves beside each report's, and how many of
+    the robots the paper names each report reads the same way."""
+    robots = sorted({r for s in reports.values() for r in s.get("curves", {}).get("robots", {})})
+    lines = [
+        "## The learning curves, robot by robot",
+        "",
+        "Read as the paper reads its curves (its section 4): two learners differ on a robot where "
+        "their 95 % bands do not overlap; 'X above both others' where X's band lies above both "
+        "other learners' bands (each report's section 3, at the budget). The paper names 15 of "
+        "its 20 robots.",
+        "",
+        "| robot | the paper | " + " | ".join(reports) + " |",
+        "|---|---|" + "---|" * len(reports),
+    ]
+    for robot in robots:
+        cells = [reading(summary, robot) for summary in reports.values()]
+        lines.append(f"| {robot} | {paper_reading(robot)} | " + " | ".join(cells) + " |")
+    named = [robot for robot in robots if paper_reading(robot) != "not named"]
+    same = [
+        sum(reading(summary, robot) == paper_reading(robot) for robot in named)
+        for summary in reports.values()
+    ]
+    lines.append(
+        f"| the same as the paper's | of {len(named)} named | "
+        + " | ".join(str(count) for count in same)
+        + " |"
+    )
+    return lines
+
+
+def _rho(test: dict[str, Any]) -> str:
+    """'ρ = 0.82 (p = 0.004)'."""
+    return f"ρ = {test['statistic']:.2f} ({_is(test['p_value'])})"
+
+
+def landscape_claims(summary: dict[str, Any]) -> list[tuple[str, str]]:
+    """The paper's three claims about its landscape (section 4), each with a report's verdict
+    and the numbers that decide it; empty where the report has no reading of its landscape."""
+    land = summary.get("landscape", {})
+    relief, likeness = land.get("learners", {}), land.get("likeness", {})
+    if not all(learner in relief for learner in LEARNERS) or len(likeness) < 3:
+        return []
+    alike = likeness["bo/revde"]["statistic"]
+    others = (likeness["bo/nipes"]["statistic"], likeness["nipes/revde"]["statistic"])
+    pairs = "; ".join(
+        f"{' and '.join(LABELS[x] for x in pair.split('/'))} {_rho(test)}"
+        for pair, test in likeness.items()
+    )
+    spans = {learner: relief[learner]["span"] for learner in LEARNERS}
+    spread = ", ".join(f"{LABELS[x]} {spans[x]:.2f}" for x in LEARNERS)
+    claims = [
+        (
+            "BO and RevDE do well on similar robots, NIPES less so",
+            f"{_holds(alike > max(others))} (per-robot MBF: {pairs})",
+        ),
+        (
+            "NIPES's landscape varies most between its lowest and highest point",
+            f"{_holds(spans['nipes'] == max(spans.values()))} (highest − lowest: {spread} cm/s)",
+        ),
+    ]
+    if "joints" in land.get("traits", []):
+        joints = {learner: relief[learner]["traits"]["joints"] for learner in LEARNERS}
+        leans = joints["nipes"]["statistic"] > max(joints[x]["statistic"] for x in ("bo", "revde"))
+        leaning = "; ".join(f"{LABELS[x]} {_rho(joints[x])}" for x in LEARNERS)
+        claims.append(
+            (
+                "NIPES leans towards robots with many joints, more than BO and RevDE",
+                f"{_holds(leans and joints['nipes']['statistic'] > 0)} (MBF ~ joints: {leaning})",
+            )
+        )
+    return claims
+
+
+def _holds(true: bool) -> str:
+    return "holds" if true else "does not hold"
+
+
+def landscape_lines(reports: dict[str, dict[str, Any]]) -> list[str]:
+    """The paper's claims about its landscape, with each report's verdict."""
+    claims = {name: dict(landscape_claims(summary)) for name, summary in reports.items()}
+    texts = list(dict.fromkeys(text for found in claims.values() for text in found))
+    lines = [
+        "## The landscape",
+        "",
+        "The paper's claims about its fitness landscape over joints × symmetry (its section 4), "
+        "each with the numbers of each report's section 4: the rank correlation (Spearman) of two "
+        "learners' per-robot MBF, the landscape's highest minus lowest point, and the rank "
+        "correlation of a learner's MBF with the number of joints.",
+        "",
+        "| the paper's claim | " + " | ".join(reports) + " |",
+        "|---|" + "---|" * len(reports),
+    ]
+    for text in texts:
+        cells = [found.get(text, "-") for found in claims.values()]
+        lines.append(f"| {text} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def champion_lines(reports: dict[str, dict[str, Any]]) -> list[str]:
+    """The paper's three fastest robots by top speed and by MBF beside each report's."""
+    lines = [
+        "## The champions",
+        "",
+        "The fastest robots over all learners (cm/s): by top speed, a run's best trial; by MBF, "
+        "a learner's mean best fitness on the robot.",
+        "",
+        "| ranking | the paper | " + " | ".join(reports) + " |",
+        "|---|---|" + "---|" * len(reports),
+    ]
+    for ranking, (value, title) in RANKINGS.items():
+        paper = ", ".join(f"{robot} {speed:.2f}" for robot, speed in PAPER_CHAMPIONS[ranking])
+        cells = [
+            ", ".join(
+                f"{entry['robot']} {entry[value]:.2f}"
+                for entry in summary["champions"][ranking]["overall"]
+            )
+            for summary in reports.values()
+        ]
+        lines.append(f"| {title} | {paper} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def table(reports: dict[str, dict[str, Any]]) -> str:
-    """The markdown page: the measures side by side, then the findings and their verdicts."""
+    """The markdown page: the measures side by side, the findings and their verdicts, then the
+    curves, the landscape and the champions."""
     names = list(reports)
     counts = ", ".join(
         f"{name}: {len(s['experiment']['robots'])} robots x {s['experiment']['repetitions']} "
@@ -136,6 +300,8 @@ def table(reports: dict[str, dict[str, Any]]) -> str:
     for finding in FINDINGS:
         cells = [verdict(summary, finding) for summary in reports.values()]
         lines.append(f"| {finding.text} | " + " | ".join(cells) + " |")
+    for part in (curve_lines, landscape_lines, champion_lines):
+        lines += ["", *part(reports)]
     return "\n".join(lines) + "\n"
 
 

@@ -34,6 +34,40 @@ def _summary(values, tests):
         "experiment": {"robots": ["snake", "spider"], "repetitions": 5, "preset": "paper"},
         "learners": learners,
         "tests": tests,
+        "curves": {"robots": {"snake": _robot("nipes"), "spider": _robot(None)}},
+        "landscape": _landscape(),
+        "champions": {
+            "top_speed": {"overall": [{"robot": "snake", "fitness": 9.5}]},
+            "mbf": {"overall": [{"robot": "spider", "MBF": 4.25}]},
+        },
+    }
+
+
+def _robot(winner, above=None):
+    """A report's curves entry for one robot: `winner` above both others, or `above` given."""
+    if above is None:
+        above = {x: [] for x in ("bo", "nipes", "revde")}
+        if winner:
+            above[winner] = [x for x in above if x != winner]
+    return {"winner": winner, "above": above}
+
+
+def _rho(statistic, p=0.5):
+    return {"test": "spearmanr", "statistic": statistic, "p_value": p}
+
+
+def _landscape(alike=(0.2, 0.9, 0.3), spans=(1.0, 3.0, 2.0), joints=(0.1, 0.6, -0.2)):
+    """A report's landscape readings: likeness of (BO/NIPES, BO/RevDE, NIPES/RevDE), each
+    learner's span and MBF ~ joints correlation (BO, NIPES, RevDE)."""
+    pairs = ("bo/nipes", "bo/revde", "nipes/revde")
+    learners = {
+        x: {"span": span, "traits": {"joints": _rho(rho), "symmetry": _rho(0.0)}}
+        for x, span, rho in zip(("bo", "nipes", "revde"), spans, joints, strict=True)
+    }
+    return {
+        "traits": ["joints", "symmetry"],
+        "learners": learners,
+        "likeness": {pair: _rho(rho) for pair, rho in zip(pairs, alike, strict=True)},
     }
 
 
@@ -83,6 +117,43 @@ def test_the_table_puts_the_paper_beside_each_report(script, tmp_path, capsys):
     assert "| | p | 0.48 | 0.500 |" in text
     assert "(paper: 2 robots x 5 repetitions)" in text
     assert text.count("| does not hold") == 4 and "| holds (p = 0.500) |" in text
+    assert "| the same as the paper's | of 2 named | 2 |" in text
+    assert "| Fastest by top speed | snake 17.76, insect 14.71, spider 14.33 | snake 9.50 |" in text
+    assert "| Fastest by MBF | snake 6.07, pentapod 5.93, spider 5.86 | spider 4.25 |" in text
     with pytest.raises(SystemExit):
         script.main([str(tmp_path), "--out", str(out)])  # a folder with no summary.json
     assert "summary.json: not a report's summary" in capsys.readouterr().err
+
+
+def test_a_robots_curves_read_in_the_papers_words(script):
+    assert script.paper_reading("penguin") == "NIPES above both others"
+    assert script.paper_reading("turtle") == "BO above both others"
+    assert script.paper_reading("gecko") == "no difference"
+    assert script.paper_reading("blokky") == "not named"
+    summary = _summary(NIPES_HIGH, {})
+    assert script.reading(summary, "snake") == "NIPES above both others"
+    assert script.reading(summary, "spider") == "no difference"
+    assert script.reading(summary, "gecko") == "-"  # not in the report
+    summary["curves"]["robots"]["spider"] = _robot(
+        None, {"bo": ["nipes"], "nipes": [], "revde": []}
+    )
+    assert script.reading(summary, "spider") == "apart, none above both others"
+
+
+def test_the_curve_table_counts_the_robots_read_as_the_paper_does(script):
+    lines = script.curve_lines({"paper": _summary(NIPES_HIGH, {})})
+    assert "| snake | NIPES above both others | NIPES above both others |" in lines
+    assert "| spider | no difference | no difference |" in lines
+    assert lines[-1] == "| the same as the paper's | of 2 named | 2 |"
+
+
+def test_the_landscape_claims_hold_only_as_the_paper_states_them(script):
+    claims = dict(script.landscape_claims({"landscape": _landscape()}))
+    assert [verdict.split(" (")[0] for verdict in claims.values()] == ["holds"] * 3
+    assert "BO and RevDE ρ = 0.90 (p = 0.500)" in claims[next(iter(claims))]
+    unlike = _landscape(alike=(0.95, 0.9, 0.3), spans=(1.0, 3.0, 4.0), joints=(0.1, -0.1, -0.2))
+    verdicts = [
+        v.split(" (")[0] for v in dict(script.landscape_claims({"landscape": unlike})).values()
+    ]
+    assert verdicts == ["does not hold"] * 3
+    assert script.landscape_claims({"landscape": {}}) == []  # a report with no reading
