@@ -93,12 +93,15 @@ def relief(
     axes: tuple[str, str] = AXES,
     scale: Scale = "natural",
 ) -> dict[str, Relief]:
-    """Each learner's `Relief`, from `robot_measures` (robots with no MBF left out) and the
-    experiment robots' trait table (`lsevo.analysis.landscape.robot_traits`); the landscape is
-    the one the report draws (`lsevo.analysis.landscape.landscape`, the same plane and scale)."""
+    """Each learner's `Relief`, from `robot_measures` (robots with no MBF left out, and learners
+    with none) and the experiment robots' trait table (`lsevo.analysis.landscape.robot_traits`);
+    the landscape is the one the report draws (`lsevo.analysis.landscape.landscape`, the same
+    plane and scale)."""
     out = {}
     for learner, rows in robots.groupby(level="learner", sort=False):
         mbf = rows.droplevel("learner")["mbf"].dropna()
+        if mbf.empty:
+            continue
         surface = landscape(mbf, traits, axes, scale)
         leanings = {
             trait: stats.rank_correlation(mbf.to_numpy(), traits.loc[mbf.index, trait].to_numpy())

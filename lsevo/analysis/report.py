@@ -352,7 +352,8 @@ def read(analysis: Analysis, traits: Traits) -> Readings:
         return Readings(bands, note=f"fewer than {MIN_ROBOTS} robots: no landscape")
     relief = readings.relief(analysis.robots, traits.table, traits.axes, traits.scale)
     likeness = readings.likeness(analysis.robots, analysis.learners)
-    return Readings(bands, {learner: relief[learner] for learner in analysis.learners}, likeness)
+    ordered = {learner: relief[learner] for learner in analysis.learners if learner in relief}
+    return Readings(bands, ordered, likeness)
 
 
 @dataclass(frozen=True)

@@ -118,6 +118,12 @@ def test_relief_is_the_drawn_landscape_and_its_leanings():
             assert relief.traits[trait].statistic == pytest.approx(expected)
 
 
+def test_a_learner_without_an_mbf_has_no_relief():
+    table = robot_table()
+    table.loc["revde", "mbf"] = np.nan  # every revde run unstable: no best fitness
+    assert list(readings.relief(table, robot_traits(ROBOTS))) == ["bo", "nipes"]
+
+
 def test_likeness_ranks_each_pair_of_learners():
     found = readings.likeness(robot_table(), ["bo", "nipes", "revde"])
     assert list(found) == [("bo", "nipes"), ("bo", "revde"), ("nipes", "revde")]
