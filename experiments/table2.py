@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+ALPHA = 0.05
 LEARNERS = ("bo", "nipes", "revde")
 LABELS = {"bo": "BO", "nipes": "NIPES", "revde": "RevDE"}
 MEASURES = ("MBF", "AES", "ROB_MBF", "ROB_AES", "CON_MBF", "CON_AES")
@@ -98,12 +99,35 @@ def _pair(test: dict[str, Any], other: str) -> dict[str, Any] | None:
     return None
 
 
+def _corrected(pair: dict[str, Any]) -> float:
+    """A post-hoc pair's p-value after the correction."""
+    return pair.get("p_adjusted", pair["p_value"])
+
+
+def _named(pair: dict[str, Any]) -> str:
+    """'NIPES vs RevDE, p = 0.054 (corrected)'."""
+    return f"{LABELS[pair['first']]} vs {LABELS[pair['second']]}, {_is(_corrected(pair))}"
+
+
+def _pairs_apart(test: dict[str, Any]) -> str:
+    """Which post-hoc pairs differ after correction, or that none does and the closest."""
+    pairs = test.get("posthoc", [])
+    if not pairs:
+        return "no post-hoc comparison"
+    apart = [pair for pair in pairs if pair["significant"]]
+    if apart:
+        return "apart after correction: " + "; ".join(map(_named, apart))
+    return f"no pair apart after correction; the closest {_named(min(pairs, key=_corrected))}"
+
+
 def verdict(summary: dict[str, Any], finding: Finding) -> str:
     """'holds' or 'does not hold', and the p-values that decide it."""
     test = summary["tests"][finding.measure]
     overall = _is(test["p_value"])
     if not finding.differs:
-        return ("holds" if not test["significant"] else "does not hold") + f" ({overall})"
+        if not test["significant"]:
+            return f"holds ({overall})"
+        return f"does not hold ({overall}; {_pairs_apart(test)})"
     if not test["significant"]:
         return f"does not hold ({overall}, not significant)"
     values = summary["learners"]
@@ -113,7 +137,7 @@ def verdict(summary: dict[str, Any], finding: Finding) -> str:
         side = values["nipes"][finding.measure] > values[other][finding.measure]
         if pair is None:
             return f"does not hold ({overall}; no post-hoc comparison with {LABELS[other]})"
-        adjusted = pair.get("p_adjusted", pair["p_value"])
+        adjusted = _corrected(pair)
         holds &= bool(pair["significant"]) and side == finding.higher
         way = "higher" if side else "lower"
         reasons.append(f"vs {LABELS[other]}: {way}, {_is(adjusted)} (corrected)")
@@ -178,7 +202,12 @@ def _rho(test: dict[str, Any]) -> str:
 
 def landscape_claims(summary: dict[str, Any]) -> list[tuple[str, str]]:
     """The paper's three claims about its landscape (section 4), each with a report's verdict
-    and the numbers that decide it; empty where the report has no reading of its landscape."""
+    and the numbers that decide it; empty where the report has no reading of its landscape.
+
+    BO's and RevDE's per-robot MBF must be the most alike of the three pairs, and NIPES's
+    landscape the one that varies most (the paper compares them by eye); NIPES's MBF must rise
+    with the number of joints (rank correlation positive at p <= ALPHA) and more than BO's and
+    RevDE's."""
     land = summary.get("landscape", {})
     relief, likeness = land.get("learners", {}), land.get("likeness", {})
     if not all(learner in relief for learner in LEARNERS) or len(likeness) < 3:
@@ -203,12 +232,14 @@ def landscape_claims(summary: dict[str, Any]) -> list[tuple[str, str]]:
     ]
     if "joints" in land.get("traits", []):
         joints = {learner: relief[learner]["traits"]["joints"] for learner in LEARNERS}
-        leans = joints["nipes"]["statistic"] > max(joints[x]["statistic"] for x in ("bo", "revde"))
+        nipes = joints["nipes"]
+        most = nipes["statistic"] > max(joints[x]["statistic"] for x in ("bo", "revde"))
+        leans = most and nipes["statistic"] > 0 and nipes["p_value"] <= ALPHA
         leaning = "; ".join(f"{LABELS[x]} {_rho(joints[x])}" for x in LEARNERS)
         claims.append(
             (
                 "NIPES leans towards robots with many joints, more than BO and RevDE",
-                f"{_holds(leans and joints['nipes']['statistic'] > 0)} (MBF ~ joints: {leaning})",
+                f"{_holds(leans)} (MBF ~ joints: {leaning})",
             )
         )
     return claims
@@ -228,7 +259,8 @@ def landscape_lines(reports: dict[str, dict[str, Any]]) -> list[str]:
         "The paper's claims about its fitness landscape over joints × symmetry (its section 4), "
         "each with the numbers of each report's section 4: the rank correlation (Spearman) of two "
         "learners' per-robot MBF, the landscape's highest minus lowest point, and the rank "
-        "correlation of a learner's MBF with the number of joints.",
+        "correlation of a learner's MBF with the number of joints (a leaning holds where it is "
+        f"positive at p <= {ALPHA}).",
         "",
         "| the paper's claim | " + " | ".join(reports) + " |",
         "|---|" + "---|" * len(reports),

@@ -52,7 +52,7 @@ def _robot(winner, above=None):
     return {"winner": winner, "above": above}
 
 
-def _rho(statistic, p=0.5):
+def _rho(statistic, p=0.01):
     return {"test": "spearmanr", "statistic": statistic, "p_value": p}
 
 
@@ -100,7 +100,16 @@ def test_no_difference_holds_where_the_test_finds_none(script):
         "holds (p = 0.480)"
     )
     assert script.verdict(_summary(NIPES_HIGH, {"MBF": _test(0.01, True)}), finding) == (
-        "does not hold (p = 0.010)"
+        "does not hold (p = 0.010; no post-hoc comparison)"
+    )
+    pairs = [("bo", "nipes", 0.6), ("nipes", "revde", 0.054)]
+    assert script.verdict(_summary(NIPES_HIGH, {"MBF": _test(0.046, True, pairs)}), finding) == (
+        "does not hold (p = 0.046; no pair apart after correction; the closest NIPES vs RevDE, "
+        "p = 0.054)"
+    )
+    pairs = [("bo", "nipes", 0.6), ("nipes", "revde", 0.01)]
+    assert script.verdict(_summary(NIPES_HIGH, {"MBF": _test(0.02, True, pairs)}), finding) == (
+        "does not hold (p = 0.020; apart after correction: NIPES vs RevDE, p = 0.010)"
     )
 
 
@@ -150,10 +159,16 @@ def test_the_curve_table_counts_the_robots_read_as_the_paper_does(script):
 def test_the_landscape_claims_hold_only_as_the_paper_states_them(script):
     claims = dict(script.landscape_claims({"landscape": _landscape()}))
     assert [verdict.split(" (")[0] for verdict in claims.values()] == ["holds"] * 3
-    assert "BO and RevDE ρ = 0.90 (p = 0.500)" in claims[next(iter(claims))]
+    assert "BO and RevDE ρ = 0.90 (p = 0.010)" in claims[next(iter(claims))]
     unlike = _landscape(alike=(0.95, 0.9, 0.3), spans=(1.0, 3.0, 4.0), joints=(0.1, -0.1, -0.2))
     verdicts = [
         v.split(" (")[0] for v in dict(script.landscape_claims({"landscape": unlike})).values()
     ]
     assert verdicts == ["does not hold"] * 3
     assert script.landscape_claims({"landscape": {}}) == []  # a report with no reading
+    faint = _landscape()
+    faint["learners"]["nipes"]["traits"]["joints"]["p_value"] = 0.9  # the most, but by chance
+    verdicts = [
+        v.split(" (")[0] for v in dict(script.landscape_claims({"landscape": faint})).values()
+    ]
+    assert verdicts == ["holds", "holds", "does not hold"]
