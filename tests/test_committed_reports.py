@@ -4,7 +4,8 @@ The reports are generated files: this checks that regenerating one from the comm
 directories (its summary.json names them) gives its text back byte for byte, so a change to the
 analysis or its wording cannot leave a committed report behind it. The figures are images, drawn
 by whichever matplotlib and renderer are installed, so only the text files are compared:
-report.md, index.html and summary.json.
+report.md and index.html byte for byte (their numbers are rounded), summary.json value for value
+with its unrounded floats to 1e-9 relative (another numpy or scipy may differ in the last bits).
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from lsevo.evolution import report as evolution_report
 from lsevo.store import results
 
 ROOT = Path(__file__).resolve().parent.parent
-TEXTS = ("report.md", "index.html", "summary.json")
 STUDY = sorted(ROOT.glob("docs/reproduction/*/report-*"))
 EVOLUTION = sorted(ROOT.glob("docs/evolution/report"))
 
@@ -29,12 +29,25 @@ def _summary(folder: Path) -> dict:
     return json.loads((folder / "summary.json").read_text())
 
 
+def _approx(value):
+    """`value` with every float (NaN included) compared to 1e-9 relative."""
+    if isinstance(value, dict):
+        return {key: _approx(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_approx(item) for item in value]
+    if isinstance(value, float):
+        return pytest.approx(value, rel=1e-9, nan_ok=True)
+    return value
+
+
 def _same_texts(committed: Path, written: Path) -> None:
-    for name in TEXTS:
-        assert (written / name).read_bytes() == (committed / name).read_bytes(), (
-            f"{committed.relative_to(ROOT)}/{name} is not what lsevo writes from its results "
-            "today; regenerate it with the command in its docs page"
-        )
+    behind = (
+        f"{committed.relative_to(ROOT)}/%s is not what lsevo writes from its results today; "
+        "regenerate it with the command in its docs page"
+    )
+    for name in ("report.md", "index.html"):
+        assert (written / name).read_bytes() == (committed / name).read_bytes(), behind % name
+    assert _summary(written) == _approx(_summary(committed)), behind % "summary.json"
 
 
 @pytest.fixture
