@@ -71,6 +71,20 @@ def final_bands(curves: pd.DataFrame, learners: Sequence[str] | None = None) -> 
     return out
 
 
+def winners(bands: Sequence[Bands]) -> dict[str, list[str]]:
+    """Per learner that is some robot's winner, those robots, in `bands`' order."""
+    out: dict[str, list[str]] = {}
+    for robot in bands:
+        if robot.winner:
+            out.setdefault(robot.winner, []).append(robot.robot)
+    return out
+
+
+def calm(bands: Sequence[Bands]) -> list[str]:
+    """The robots on which no two learners' bands are apart."""
+    return [robot.robot for robot in bands if not robot.apart]
+
+
 @dataclass(frozen=True)
 class Relief:
     """A learner's landscape over two traits: its lowest and highest interpolated MBF, and the

@@ -438,15 +438,11 @@ def _summarise_curves(found: Readings) -> dict[str, Any]:
         }
         for bands in found.bands
     }
-    winners: dict[str, list[str]] = {}
-    for bands in found.bands:
-        if bands.winner:
-            winners.setdefault(bands.winner, []).append(bands.robot)
     return {
         "evaluations": found.bands[0].evaluations if found.bands else None,
         "robots": robots,
-        "winners": winners,
-        "no_difference": [bands.robot for bands in found.bands if not bands.apart],
+        "winners": readings.winners(found.bands),
+        "no_difference": readings.calm(found.bands),
     }
 
 
@@ -696,12 +692,11 @@ def _curve_blocks(analysis: Analysis, found: Readings) -> list[Block]:
         return []
     end = found.bands[0].evaluations
     items = []
+    won = readings.winners(found.bands)
     for learner in analysis.learners:
-        robots = [bands.robot for bands in found.bands if bands.winner == learner]
-        if robots:
-            items.append(f"{learner_label(learner)} above all others: {', '.join(robots)}")
-    calm = [bands.robot for bands in found.bands if not bands.apart]
-    items.append(f"No two bands apart: {', '.join(calm) or 'none'}")
+        if learner in won:
+            items.append(f"{learner_label(learner)} above all others: {', '.join(won[learner])}")
+    items.append(f"No two bands apart: {', '.join(readings.calm(found.bands)) or 'none'}")
     mixed = [f"{b.robot} ({_reading(b)})" for b in found.bands if b.apart and not b.winner]
     if mixed:
         items.append(f"Apart, no learner above all others: {', '.join(mixed)}")
