@@ -108,7 +108,7 @@ def analyse(results: pd.DataFrame, manifest: dict, sources: Sequence[str] = ()) 
     tests, untested = {}, {}
     for measure in stats.MEASURES:  # a measure that cannot be tested leaves the others be
         try:
-            tests |= stats.compare_learners(robots, measures=(measure,))
+            tests |= stats.compare_learners(robots, measures=(measure,), name=learner_label)
         except ValueError as e:
             untested[measure] = str(e)
     table = measures.learner_measures(robots)

@@ -155,13 +155,20 @@ def _mannwhitney(a: np.ndarray, b: np.ndarray) -> Test:
     return Test("mannwhitneyu", float(result.statistic), float(result.pvalue))
 
 
-def _choice(normality: dict[str, Test], small: list[str], spread: Test, alpha: float) -> str:
-    """Why the parametric test does or does not apply, in words; '' when it applies."""
+def _choice(
+    normality: dict[str, Test],
+    small: list[str],
+    spread: Test,
+    alpha: float,
+    name: Callable[[str], str],
+) -> str:
+    """Why the parametric test does or does not apply, in words, each group called by
+    `name`; '' when it applies."""
     if small:
-        return f"too few values to check normality for {small}"
-    rejected = {name: test.p_value for name, test in normality.items() if test.p_value <= alpha}
+        return f"too few values to check normality for {', '.join(map(name, small))}"
+    rejected = {group: test.p_value for group, test in normality.items() if test.p_value <= alpha}
     if rejected:
-        detail = ", ".join(f"{name} (p = {p:.3g})" for name, p in rejected.items())
+        detail = ", ".join(f"{name(group)} (p = {p:.3g})" for group, p in rejected.items())
         return f"Shapiro-Wilk rejects normality for {detail}"
     if spread.p_value <= alpha:
         return f"{spread.title} rejects equal variances (p = {spread.p_value:.3g})"
@@ -173,8 +180,11 @@ def compare_means(
     measure: str = "",
     alpha: float = ALPHA,
     center: Center = "median",
+    name: Callable[[str], str] = str,
 ) -> Comparison:
-    """One-way ANOVA or Kruskal-Wallis across the groups (NaN dropped), with post-hoc tests."""
+    """One-way ANOVA or Kruskal-Wallis across the groups (NaN dropped), with post-hoc tests.
+
+    `name` gives a group's name in the reason's words (the keys stay the groups' own)."""
     clean = _groups(groups, measure)
     samples = list(clean.values())
     normality = {
@@ -185,7 +195,7 @@ def compare_means(
     }
     small = [name for name, values in clean.items() if len(values) < 3]
     spread = _levene(samples, center)
-    failure = _choice(normality, small, spread, alpha)
+    failure = _choice(normality, small, spread, alpha, name)
     if failure:
         result = stats.kruskal(*samples)
         test = Test("kruskal", float(result.statistic), float(result.pvalue), (len(samples) - 1,))
@@ -218,8 +228,11 @@ def compare_variances(
     measure: str = "",
     alpha: float = ALPHA,
     center: Center = "median",
+    name: Callable[[str], str] = str,
 ) -> Comparison:
-    """Levene / Brown-Forsythe test of equal variances across the groups, with post-hoc tests."""
+    """Levene / Brown-Forsythe test of equal variances across the groups, with post-hoc tests.
+
+    Its reason names no group; `name` is taken so that both comparisons are called alike."""
     clean = _groups(groups, measure)
     test = _levene(list(clean.values()), center)
     significant, undefined = test.p_value <= alpha, math.isnan(test.p_value)
@@ -247,10 +260,12 @@ def compare_learners(
     alpha: float = ALPHA,
     center: Center = "median",
     measures: Sequence[str] = tuple(MEASURES),
+    name: Callable[[str], str] = str,
 ) -> dict[str, Comparison]:
     """The paper's tests (MBF, AES, ROB-MBF, ROB-AES, CON-MBF, CON-AES) on `robot_measures`.
 
-    Each learner's group holds one value per robot.
+    Each learner's group holds one value per robot; `name` gives a learner's name in the
+    reasons' words.
     """
     compare = {"means": compare_means, "variances": compare_variances}
     by_learner = robots.groupby(level="learner")
@@ -258,7 +273,7 @@ def compare_learners(
     for measure in measures:
         column, kind = MEASURES[measure]
         groups = {name: values.to_numpy() for name, values in by_learner[column]}
-        results[measure] = compare[kind](groups, measure, alpha, center)
+        results[measure] = compare[kind](groups, measure, alpha, center, name)
     return results
 
 

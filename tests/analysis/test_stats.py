@@ -71,7 +71,18 @@ def test_too_few_values_to_check_normality():
     result = stats.compare_means({"bo": [1.0, 2.0], "nipes": [3.0, 4.0, 5.0, np.nan]})
     assert result.sizes == {"bo": 2, "nipes": 3}  # the NaN is dropped
     assert list(result.normality) == ["nipes"]
-    assert "too few values" in result.reason and result.test.name == "kruskal"
+    assert result.reason.startswith("too few values to check normality for bo -> ")
+    assert result.test.name == "kruskal"
+
+
+def test_the_reason_calls_groups_by_the_names_given():
+    groups = {"bo": SKEWED, "nipes": SKEWED + 2, "revde": SKEWED + 0.1}
+    result = stats.compare_means(groups, "AES", name=str.upper)
+    p = scipy_stats.shapiro(SKEWED).pvalue
+    assert result.reason.startswith(f"Shapiro-Wilk rejects normality for BO (p = {p:.3g})")
+    assert list(result.normality) == ["bo", "nipes", "revde"]  # the keys stay the groups' own
+    small = stats.compare_means({"bo": [1.0, 2.0], "nipes": [3.0, 4.0, 5.0]}, name=str.upper)
+    assert "too few values to check normality for BO -> " in small.reason
 
 
 def test_too_small_groups_are_a_value_error():
