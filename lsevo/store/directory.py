@@ -12,9 +12,9 @@ opens the manifest (`open_manifest`: a new DIR gets one, an existing DIR must ho
 config). A unit of work writes its files atomically, then its commit record (`commit`), last.
 Resuming reads every commit record (`read_record`) and checks what it names (`check_part` for
 evaluation parts): damaged files are set aside as ``_damaged-NAME`` (`set_aside`; readers skip
-names starting "_"), files that no sound record covers (a unit in flight at a crash) are
-deleted, and the writer redoes every unit not soundly committed, with the same keys: the results
-equal an uninterrupted run's.
+names starting "_"), files that no sound record covers (a unit in flight at a crash, the
+temporary file of a write cut short) are deleted, and the writer redoes every unit not soundly
+committed, with the same keys: the results equal an uninterrupted run's.
 """
 
 from __future__ import annotations
@@ -50,7 +50,9 @@ def locked(out: Path) -> Iterator[None]:
     """Hold DIR/.lock while writing DIR; ExperimentError naming the holder if another process
     holds it. The lock is an flock, which the system drops when its process ends (SIGKILL too).
     A DIR left without a manifest (refused) keeps no lock file, nor is it left behind if this
-    call made it."""
+    call made it. Taking the lock of a results DIR (one with a manifest) deletes the temporary
+    files of atomic writes that a killed writer left in DIR and its folders
+    (`files.stray_temporaries`): they are never read, and their unit of work is redone."""
     if out.exists() and not out.is_dir():
         raise ExperimentError(f"{out} is a file, not a results directory; use another --out")
     created = not out.exists()
@@ -70,6 +72,10 @@ def locked(out: Path) -> Iterator[None]:
             os.ftruncate(fd, 0)
             note = f"pid {os.getpid()} on {socket.gethostname()} since {since}\n"
             os.pwrite(fd, note.encode(), 0)
+            if (out / results.MANIFEST).exists():  # a results directory, not one passed by mistake
+                for folder in (out, *(p for p in out.iterdir() if p.is_dir())):
+                    for stray in files.stray_temporaries(folder):
+                        stray.unlink()
             yield
         finally:
             if not (out / results.MANIFEST).exists():  # refused before writing anything

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -15,6 +16,9 @@ from typing import IO, Any
 
 class ExperimentError(ValueError):
     """A results directory that cannot take this experiment (made by another config, damaged)."""
+
+
+TEMPORARY = re.compile(r"\..+\.[0-9a-f]{32}\.tmp")  # the name `atomic_write` writes through
 
 
 def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
@@ -40,6 +44,12 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
         temporary.unlink(missing_ok=True)
         raise
     return path
+
+
+def stray_temporaries(folder: Path) -> list[Path]:
+    """The temporary files in `folder` that `atomic_write` never renamed: a process killed
+    mid-write leaves one. Only the writer of `folder` may delete them."""
+    return sorted(p for p in folder.glob(".*.tmp") if TEMPORARY.fullmatch(p.name))
 
 
 def write_json(path: Path, data: Any, allow_nan: bool = True) -> Path:

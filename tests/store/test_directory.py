@@ -4,13 +4,18 @@ and each runner's use of the protocol are tested with the runners (test_experime
 test_evolve.py, test_ppo.py)."""
 
 import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
-from lsevo.store import directory, results
+from lsevo.store import directory, files, results
 from lsevo.store.files import ExperimentError
 from tests.store.test_store import SECTION, rows
 
+ROOT = Path(__file__).parents[2]
 CONFIG = {"experiment": SECTION}
 
 
@@ -79,3 +84,41 @@ def test_a_named_part_must_be_readable_fit_and_hold_its_rows(tmp_path, capsys):
         "_damaged-tick-000000.parquet"
     ]
     assert results.parts(tmp_path) == []  # readers skip what is set aside
+
+
+KILLED_MID_WRITE = """
+import os, signal, sys
+from pathlib import Path
+from lsevo.store import files
+
+def write(file):
+    file.write(b"half a file")
+    file.flush()
+    os.kill(os.getpid(), signal.SIGKILL)
+
+files.atomic_write(Path(sys.argv[1]), write)
+"""
+
+
+def test_taking_the_lock_deletes_what_a_write_killed_midway_left(tmp_path):
+    out = tmp_path / "out"
+    opened(out)
+    for target in (out / "state-000003.npz", out / results.EVALUATIONS / "tick-000003.parquet"):
+        target.parent.mkdir(exist_ok=True)
+        killed = subprocess.run([sys.executable, "-c", KILLED_MID_WRITE, str(target)], cwd=ROOT)
+        assert killed.returncode == -signal.SIGKILL and not target.exists()
+        assert len(files.stray_temporaries(target.parent)) == 1
+    own = [out / ".notes.tmp", out / "draft.tmp"]  # not atomic_write's: left be
+    for path in own:
+        path.write_text("mine")
+    with directory.locked(out):
+        assert files.stray_temporaries(out) == []
+        assert files.stray_temporaries(out / results.EVALUATIONS) == []
+    assert all(path.read_text() == "mine" for path in own)
+    other = tmp_path / "not-results"  # no manifest: passed by mistake, its files left be
+    other.mkdir()
+    stray = other / f".{'a' * 4}.{'0' * 32}.tmp"
+    stray.write_text("")
+    assert files.stray_temporaries(other) == [stray]
+    with directory.locked(other):
+        assert stray.exists()
