@@ -90,7 +90,8 @@ def test_summary_holds_the_measures(running):
 def test_summary_holds_the_tests(running):
     out, frame = running
     markdown, _, summary = read(out)
-    comparisons = stats.compare_learners(measures.robot_measures(frame, BUDGET))
+    robots = measures.robot_measures(frame, BUDGET)
+    comparisons = stats.compare_learners(robots, name=learner_label)  # the report's words
     assert list(summary["tests"]) == ["MBF", "AES", "ROB_MBF", "ROB_AES", "CON_MBF", "CON_AES"]
     for measure, comparison in comparisons.items():
         test = summary["tests"][measure.replace("-", "_")]
