@@ -188,12 +188,12 @@ def compare_means(
     clean = _groups(groups, measure)
     samples = list(clean.values())
     normality = {
-        name: Test("shapiro", float(result.statistic), float(result.pvalue))
-        for name, values in clean.items()
+        group: Test("shapiro", float(result.statistic), float(result.pvalue))
+        for group, values in clean.items()
         if len(values) >= 3
         for result in [stats.shapiro(values)]
     }
-    small = [name for name, values in clean.items() if len(values) < 3]
+    small = [group for group, values in clean.items() if len(values) < 3]
     spread = _levene(samples, center)
     failure = _choice(normality, small, spread, alpha, name)
     if failure:
@@ -213,7 +213,7 @@ def compare_means(
     return Comparison(
         measure=measure,
         alpha=alpha,
-        sizes={name: len(values) for name, values in clean.items()},
+        sizes={group: len(values) for group, values in clean.items()},
         normality=normality,
         equal_variance=spread,
         reason=reason,
@@ -243,7 +243,7 @@ def compare_variances(
     return Comparison(
         measure=measure,
         alpha=alpha,
-        sizes={name: len(values) for name, values in clean.items()},
+        sizes={group: len(values) for group, values in clean.items()},
         normality={},
         equal_variance=None,
         reason=f"variances compared by {test.title} (Levene, center = {center}), "
@@ -272,7 +272,7 @@ def compare_learners(
     results = {}
     for measure in measures:
         column, kind = MEASURES[measure]
-        groups = {name: values.to_numpy() for name, values in by_learner[column]}
+        groups = {group: values.to_numpy() for group, values in by_learner[column]}
         results[measure] = compare[kind](groups, measure, alpha, center, name)
     return results
 
